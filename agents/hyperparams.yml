@@ -11,7 +11,7 @@ HSBrake-v0:
       rail: [dry, dry, wet, change]
       irregularity: [sinusoid, random, smooth]
     n_envs: 4
-    vec_env: dummy
+    vec_env: batched
     normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
     policy: MlpPolicy
     n_steps: 512
@@ -38,7 +38,7 @@ HSBrake-v0:
       rail: [dry, dry, wet, change]
       irregularity: [sinusoid, random, smooth]
     n_envs: 1
-    vec_env: dummy
+    vec_env: batched
     normalize: {norm_obs: true, norm_reward: false, gamma: 0.995}
     policy: MlpPolicy
     buffer_size: 200000
@@ -58,7 +58,7 @@ HSBrakeFast-v0:
     features: creep
     env_kwargs: {initial_speed_mps: [50.0, 90.0], rail: [dry, wet, change]}
     n_envs: 4
-    vec_env: dummy
+    vec_env: batched
     normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
     policy: MlpPolicy
     n_steps: 512
@@ -77,7 +77,7 @@ HSBrakeFast-v0:
     features: creep
     env_kwargs: {initial_speed_mps: [50.0, 90.0], rail: [dry, wet, change]}
     n_envs: 1
-    vec_env: dummy
+    vec_env: batched
     normalize: {norm_obs: true, norm_reward: false, gamma: 0.995}
     policy: MlpPolicy
     buffer_size: 200000

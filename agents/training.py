@@ -7,59 +7,22 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["make_training_env", "policy_kwargs_from", "ProgressBar", "feature_wrapper", "PotentialShaping",
-           "TerminateOnLock"]
+__all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "VEC_ENVS"]
 
 import gymnasium as gym
 
 
-class PotentialShaping(gym.Wrapper):
-    """Training-only potential-based shaping (Ng, Harada & Russell 1999): r + gamma Phi(s') - Phi(s).
-
-    ``Phi(s) = -v^2 / (2 a_ref) / distance_scale``: minus the distance still to go at the reference
-    deceleration. Braking harder than ``a_ref`` is rewarded at once instead of through the distant
-    end of the stop. Shaping of this form leaves the optimal policy of the discounted task
-    unchanged; the environment's own reward (and every evaluation) stays minus the distance.
-    """
-
-    def __init__(self, env: gym.Env, deceleration_mps2: float, gamma: float) -> None:
-        super().__init__(env)
-        if not deceleration_mps2 > 0:
-            raise ValueError(f"shaping deceleration_mps2 = {deceleration_mps2!r} must be > 0")
-        self.a_ref = float(deceleration_mps2)
-        self.gamma = float(gamma)
-        self.scale = env.unwrapped.distance_scale_m
-        self._phi = 0.0
-
-    def _potential(self) -> float:
-        v = self.env.unwrapped.simulator.speed_mps
-        return -v * v / (2.0 * self.a_ref) / self.scale
-
-    def reset(self, **kwargs):
-        out = self.env.reset(**kwargs)
-        self._phi = self._potential()
-        return out
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        # a real stop has nothing left to go (the last bit below the stop speed is in the distance);
-        # an early termination keeps its distance to go
-        phi = 0.0 if self.env.unwrapped.simulator.stopped else self._potential()
-        shaped = reward + self.gamma * phi - self._phi
-        self._phi = phi
-        info["unshaped_reward"] = reward
-        return obs, shaped, terminated, truncated, info
-
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 
 
-def feature_wrapper(name: str | None):
-    if name in (None, "none"):
-        return None
-    if name == "creep":
-        from .features import CreepFeatures
+FEATURES = ("creep", "none")
 
-        return CreepFeatures
+
+def _check_features(name: str | None) -> bool:
+    if name in (None, "none"):
+        return False
+    if name == "creep":
+        return True
     raise ValueError(f"features = {name!r}: must be 'creep' or 'none'")
 
 
@@ -76,65 +39,56 @@ def policy_kwargs_from(raw: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-class TerminateOnLock(gym.Wrapper):
-    """Training-only: end the episode when a wheel locks above the cut-off speed, with a penalty.
-
-    A locked episode otherwise spends its remaining 20-30 s of samples sliding. The penalty (in the
-    reward's units, km of distance) exceeds anything braking harder can gain, so a policy that never
-    locks stays optimal; evaluation runs the env as it is.
-    """
-
-    def __init__(self, env: gym.Env, penalty: float) -> None:
-        super().__init__(env)
-        self.penalty = float(penalty)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        sim = self.env.unwrapped.simulator
-        if not terminated and sim.locked.any() and sim.speed_mps > sim.scenario.numerics.lock_cutoff_speed_mps:
-            reward -= self.penalty
-            terminated = True
-            info["terminated_on_lock"] = True
-        return obs, reward, terminated, truncated, info
+VEC_ENVS = ("batched", "dummy", "subproc")
 
 
-def _wrapper(features: str | None, shaping: dict[str, Any] | None, lock_penalty: float | None, gamma: float):
-    feat = feature_wrapper(features)
-    if not shaping and feat is None and lock_penalty is None:
-        return None
-
-    def wrap(env: gym.Env) -> gym.Env:
-        if lock_penalty is not None:
-            env = TerminateOnLock(env, lock_penalty)
-        if shaping:
-            env = PotentialShaping(env, float(shaping["deceleration_mps2"]), gamma)
-        return feat(env) if feat is not None else env
-
-    return wrap
+def training_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The env keywords of the training distribution: ``env_kwargs`` plus the training-only reward
+    options of the config, which are the env's own documented terms (HSBrakeEnv, Rewards):
+    ``shaping: {deceleration_mps2: a}`` -> discount-free potential shaping, ``terminate_on_lock: p``
+    -> termination with penalty p when a wheel locks above the cut-off."""
+    kwargs = dict(cfg.get("env_kwargs", {}))
+    shaping = cfg.get("shaping")
+    if shaping:
+        kwargs["shaping_deceleration_mps2"] = float(shaping["deceleration_mps2"])
+    if cfg.get("terminate_on_lock") is not None:
+        kwargs["terminate_on_lock"] = True
+        kwargs["lock_termination_penalty"] = float(cfg["terminate_on_lock"])
+    return kwargs
 
 
 def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: bool, n_envs: int | None = None,
                       env_kwargs: dict[str, Any] | None = None, normalize_path: Path | None = None):
-    """Vectorised env (DummyVecEnv or SubprocVecEnv) with the wrappers and VecNormalize.
+    """The SB3 VecEnv of a run: the batched simulation (``vec_env: batched``, default; one parallel
+    call steps every env), or ``dummy`` / ``subproc``; with episode statistics (VecMonitor), the
+    creep features (``features: creep``) and VecNormalize.
 
-    Shaping (``cfg["shaping"]``) applies to training envs only: evaluation sees the true reward."""
+    The training-only reward options (``shaping``, ``terminate_on_lock``) apply to training envs only:
+    evaluation sees the env's own reward."""
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-    kwargs = dict(cfg.get("env_kwargs", {}) if training else (env_kwargs or {}))
+    from .vec_env import VecCreepFeatures, make_batched_vec_env
+
+    kwargs = training_env_kwargs(cfg) if training else dict(env_kwargs or {})
     for key, value in list(kwargs.items()):
         if isinstance(value, list):
             kwargs[key] = tuple(value)
-    n = int(n_envs if n_envs is not None else cfg.get("n_envs", 1))
-    vec = cfg.get("vec_env", "dummy")
-    if vec not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env = {vec!r}: must be 'dummy' or 'subproc'")
-    cls = SubprocVecEnv if (vec == "subproc" and training and n > 1) else DummyVecEnv
-    venv = make_vec_env(f"brake_env:{env_id}" if ":" not in env_id else env_id, n_envs=n, seed=seed,
-                        env_kwargs=kwargs, vec_env_cls=cls,
-                        wrapper_class=_wrapper(cfg.get("features"), cfg.get("shaping") if training else None,
-                                               cfg.get("terminate_on_lock") if training else None,
-                                               float(cfg.get("gamma", 0.99))))
+    n = n_envs if n_envs is not None else cfg.get("n_envs", 1)
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise ValueError(f"n_envs = {n!r} is outside the allowed range [1, inf) (an integer)")
+    vec = cfg.get("vec_env", "batched")
+    if vec not in VEC_ENVS:
+        raise ValueError(f"vec_env = {vec!r}: must be one of {VEC_ENVS}")
+    features = _check_features(cfg.get("features"))
+    if vec == "batched":
+        venv = VecMonitor(make_batched_vec_env(env_id, n, seed, kwargs, num_threads=cfg.get("num_threads")))
+    else:
+        cls = SubprocVecEnv if (vec == "subproc" and n > 1) else DummyVecEnv
+        venv = make_vec_env(f"brake_env:{env_id}" if ":" not in env_id else env_id, n_envs=n, seed=seed,
+                            env_kwargs=kwargs, vec_env_cls=cls)
+    if features:
+        venv = VecCreepFeatures(venv)
     norm = dict(cfg.get("normalize", {}))
     if normalize_path is not None:
         venv = VecNormalize.load(str(normalize_path), venv)

@@ -37,7 +37,8 @@ def _register() -> None:
     }
     for env_id, (kwargs, steps) in specs.items():
         if env_id not in registry:
-            register(id=env_id, entry_point="brake_env.env:HSBrakeEnv", kwargs=kwargs, max_episode_steps=steps)
+            register(id=env_id, entry_point="brake_env.env:HSBrakeEnv", kwargs=kwargs, max_episode_steps=steps,
+                     vector_entry_point="brake_env.vector:HSBrakeVectorEnv")
 
 
 _register()

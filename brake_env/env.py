@@ -14,7 +14,22 @@ from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_ad
 from .layout import S_A, S_S, S_STOP_S, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
 
-__all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES"]
+__all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_info"]
+
+
+def unbatch_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
+    """Entry i of batched infos as one env's info: 0-d values as Python floats and bools, rows as
+    arrays, nested dicts alike; ``_key`` masks dropped."""
+    out: dict[str, Any] = {}
+    for key, value in infos.items():
+        if key[:1] == "_":
+            continue
+        if isinstance(value, dict):
+            out[key] = unbatch_info(value, i)
+        else:
+            item = value[i]
+            out[key] = item.item() if isinstance(item, np.generic) else item
+    return out
 
 RAIL_CHOICES = ("dry", "wet", "change")
 IRREGULARITY_CHOICES = ("sinusoid", "random", "smooth")
@@ -76,11 +91,20 @@ class HSBrakeEnv(gym.Env):
     - ``lock = -lock_weight * (wheel-seconds locked in the step)`` (default 1 per wheel-second);
     - ``creep = -creep_weight * (integral of max(|creep| - creep_allowance, 0) dt, summed over wheels)``
       (default weight 1, allowance 0.1: creep beyond 10 % counts as sliding);
-    - ``torque_rate = -torque_rate_weight * sum |change of command| / max_torque_nm`` (default 0).
+    - ``torque_rate = -torque_rate_weight * sum |change of command| / max_torque_nm`` (default 0);
+    - ``shaping = Phi(s') - Phi(s)`` with ``Phi = -v^2 / (2 shaping_deceleration_mps2) / distance_scale_m``
+      and ``Phi = 0`` once stopped (off by default): potential-based shaping (Ng, Harada & Russell 1999)
+      *without* a discount. Over a stop it sums to the constant ``v0^2 / (2 a_ref) / distance_scale_m``, so
+      it ranks stops exactly as the distance does; per step it pays ``v dt (a / a_ref - 1) / distance_scale_m``,
+      i.e. it rewards decelerating harder than ``a_ref`` at once. (The discounted form ``gamma Phi(s') - Phi(s)``
+      would add ``(1 - gamma) v^2 / (2 a_ref)`` per step: a reward for staying fast.)
+    - ``lock_termination = -lock_termination_penalty`` on the step at which a wheel locks above the lock
+      cut-off speed, with ``terminate_on_lock=True`` (off by default); the episode then terminates.
 
-    With the default ``torque_rate_weight = 0``, a stop in which no wheel locks or exceeds the creep
-    allowance scores exactly ``-distance / distance_scale_m``: of two such stops the shorter always
-    scores higher, and any sliding only lowers the return.
+    With the defaults, a stop in which no wheel locks or exceeds the creep allowance scores exactly
+    ``-distance / distance_scale_m``: of two such stops the shorter always scores higher, and any
+    sliding only lowers the return. With shaping on, a clean stop from ``v0`` scores
+    ``(-distance + v0^2 / (2 a_ref)) / distance_scale_m``, still ranked by distance.
 
     ## Starting State
 
@@ -90,8 +114,10 @@ class HSBrakeEnv(gym.Env):
 
     ## Episode End
 
-    Terminates when the train has stopped (speed below 0.01 m/s). Truncated by the registered
-    ``TimeLimit`` (``max_episode_steps``). ``info`` at every step: time, travel, speed, per-wheel creep,
+    Terminates when the train has stopped (speed below 0.01 m/s), or, with ``terminate_on_lock=True``,
+    when a wheel locks above the lock cut-off speed (``info["terminated_on_lock"]``). Truncated by the
+    registered ``TimeLimit`` (``max_episode_steps``). Stepping an ended episode raises ``RuntimeError``:
+    call ``reset()``. ``info`` at every step: time, travel, speed, per-wheel creep,
     locked flags, contact and adhesion forces, applied and commanded torques, reward terms; at
     termination also ``info["braking"]``: braking distance and time, lock times, locked durations,
     excess creep and DAF (``env.unwrapped.braking_summary()`` gives it at any time).
@@ -114,13 +140,15 @@ class HSBrakeEnv(gym.Env):
       the paper's instant torque), ``actuator_rate_limit_nm_per_s`` (0: none);
     - ``sensor_noise`` (0), ``observe_train_speed`` (True);
     - ``distance_weight``, ``distance_scale_m``, ``lock_weight``, ``creep_weight``, ``creep_allowance``,
-      ``torque_rate_weight``: the reward;
+      ``torque_rate_weight``, ``shaping_deceleration_mps2`` (0: off), ``terminate_on_lock``,
+      ``lock_termination_penalty`` (1.0): the reward and the training options of Rewards;
     - ``simulator_options``: any other simulator option by name (``brake_env.option_names()``);
     - ``render_mode``: ``"rgb_array"`` or ``"human"``.
 
     ## Version History
 
-    - v0: initial release.
+    - v0: initial release; discount-free shaping and termination on lock as documented options
+      (default off, so the default reward is unchanged).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -146,6 +174,9 @@ class HSBrakeEnv(gym.Env):
         creep_weight: float = 1.0,
         creep_allowance: float = 0.1,
         torque_rate_weight: float = 0.0,
+        shaping_deceleration_mps2: float = 0.0,
+        terminate_on_lock: bool = False,
+        lock_termination_penalty: float = 1.0,
         simulator_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -171,7 +202,9 @@ class HSBrakeEnv(gym.Env):
                 raise ValueError(f"{name} = {value!r} is outside the allowed range [{low}, inf)")
         for name, value in (("sensor_noise", sensor_noise), ("distance_weight", distance_weight),
                             ("lock_weight", lock_weight), ("creep_weight", creep_weight),
-                            ("torque_rate_weight", torque_rate_weight)):
+                            ("torque_rate_weight", torque_rate_weight),
+                            ("shaping_deceleration_mps2", shaping_deceleration_mps2),
+                            ("lock_termination_penalty", lock_termination_penalty)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} = {value!r} is outside the allowed range [0, inf)")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -180,8 +213,14 @@ class HSBrakeEnv(gym.Env):
         self.max_torque_nm = float(max_torque_nm)
         self.sensor_noise = float(sensor_noise)
         self.observe_train_speed = bool(observe_train_speed)
+        if not isinstance(terminate_on_lock, (bool, np.bool_)):
+            raise ValueError(f"terminate_on_lock = {terminate_on_lock!r}: must be True or False")
         self.weights = {"distance": float(distance_weight), "lock": float(lock_weight),
                         "creep": float(creep_weight), "torque_rate": float(torque_rate_weight)}
+        self.shaping_deceleration_mps2 = float(shaping_deceleration_mps2)
+        self.terminate_on_lock = bool(terminate_on_lock)
+        self.lock_termination_penalty = float(lock_termination_penalty)
+        self._term_names = (*self.weights, "shaping", "lock_termination")
         self.distance_scale_m = float(distance_scale_m)
         self.render_mode = render_mode
         self._sim_options = dict(simulator_options or {})
@@ -228,6 +267,8 @@ class HSBrakeEnv(gym.Env):
         self._last_command = np.zeros(4)
         self._renderer = None
         self._steps = 0
+        self._ended = True           # no episode until reset()
+        self._potential_now = 0.0
 
     # ---------------------------------------------------------------- argument checks
     @staticmethod
@@ -328,24 +369,32 @@ class HSBrakeEnv(gym.Env):
             self._sim.reset(scenario)
         self._last_command = np.zeros(4)
         self._steps = 0
+        self._ended = False
+        self._potential_now = self._potential()
         self._episode = {"initial_speed_mps": v0, "rail": rail_label, "wet_start_m": wet_start,
                          "irregularity": irr_label}
         if self._renderer is not None:
             self._renderer.reset()
         obs = self._observation()
-        info = self._info({name: 0.0 for name in self.weights})
+        info = self._info({name: 0.0 for name in self._term_names})
         info["scenario"] = dict(self._episode)
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def action_to_torque(self, action: Any) -> np.ndarray:
-        """Action in [-1, 1]^4 (clipped) -> commanded torques (N m); NaN or inf raises ValueError."""
+        """Action in [-1, 1]^4 (clipped) -> commanded torques (N m); a NaN or infinite value raises ValueError.
+
+        Also takes a batch ``(B, 4)`` (the vector env), with the same arithmetic row by row.
+        """
         a = np.array(action, dtype=np.float64)
-        if a.shape != (4,):
+        if a.shape[-1:] != (4,) or a.ndim > 2:
             raise ValueError(f"action has shape {a.shape}: must be (4,) (wheels 1..4)")
         if not math.isfinite(a.sum()):      # any NaN or inf makes the sum non-finite
-            raise ValueError(f"action = {a.tolist()}: NaN or infinite values are not allowed; range [-1, 1]")
+            bad = np.flatnonzero(~np.isfinite(a.reshape(-1, 4)).all(axis=1))
+            row = a.reshape(-1, 4)[bad[0]]
+            where = f"[{bad[0]}]" if a.ndim == 2 else ""
+            raise ValueError(f"action{where} = {row.tolist()}: NaN or infinite values are not allowed; range [-1, 1]")
         np.clip(a, -1.0, 1.0, out=a)
         a += 1.0
         a *= 0.5 * self.max_torque_nm
@@ -373,63 +422,122 @@ class HSBrakeEnv(gym.Env):
         return np.clip(2.0 * t / self.max_torque_nm - 1.0, -1.0, 1.0).astype(np.float32)
 
     def step(self, action: Any):
+        if self._ended:
+            raise RuntimeError("step() called on an episode that has ended (terminated, or never reset): "
+                               "call reset() first")
         command = self.action_to_torque(action)
         sim = self._sim
-        wh, sc = sim.wh, sim.sc
-        travel0 = sc[S_S]
-        locked0 = wh[W_LOCKED_TIME].sum()
-        excess0 = wh[W_CREEP_EXCESS].sum()
+        before = self._measure(sim.wh[None], sim.sc[None])
         sim.advance_steps(command, self._steps_per_control)
-        self._steps += 1
-        w = self.weights
-        # at the stop, the braking distance (which includes the extrapolated last bit)
-        travel = sc[S_STOP_S] if sim.stopped else sc[S_S]
-        terms = {
-            "distance": -w["distance"] * float(travel - travel0) / self.distance_scale_m,
-            "lock": -w["lock"] * float(wh[W_LOCKED_TIME].sum() - locked0),
-            "creep": -w["creep"] * float(wh[W_CREEP_EXCESS].sum() - excess0),
-            "torque_rate": (-w["torque_rate"] * float(np.abs(command - self._last_command).sum()) / self.max_torque_nm
-                            if w["torque_rate"] else 0.0),
-        }
-        self._last_command = command
-        reward = 0.0
-        for value in terms.values():
-            reward += value
-        terminated = sim.stopped
-        obs = self._observation()
-        info = self._info(terms)
-        if terminated:
-            info["braking"] = self.braking_summary()
+        obs, reward, terminated, infos, extras = self._finish_steps([self], sim.wh[None], sim.sc[None],
+                                                                    command[None], before)
+        info = unbatch_info(infos, 0)
+        if extras[0]:
+            info.update(extras[0])
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), terminated, False, info
+        return obs[0], float(reward[0]), bool(terminated[0]), False, info
 
-    def _observation(self) -> np.ndarray:
-        """The observation vector (see the class docstring), noise added, clipped to the bounds."""
-        wh, sc = self._sim.wh, self._sim.sc
-        obs = self._obs_buffer
+    # The step's measurements, reward, observation and info are written over a leading batch axis:
+    # a lone env is a batch of one, and the vector env (brake_env.vector) runs the same code on the
+    # stacked state of all its envs, which share this env's configuration.
+    @staticmethod
+    def _measure(wh: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(travel, wheel-seconds locked, excess creep) of each train (B,), before a step."""
+        return sc[:, S_S].copy(), wh[:, W_LOCKED_TIME].sum(axis=1), wh[:, W_CREEP_EXCESS].sum(axis=1)
+
+    def _potentials(self, sc: np.ndarray, stopped: np.ndarray) -> np.ndarray:
+        """Phi of the shaping term (see Rewards): minus the distance to go at a_ref, 0 once stopped."""
+        if self.shaping_deceleration_mps2 == 0.0:
+            return np.zeros(sc.shape[0])
+        v = np.maximum(sc[:, S_V], 0.0)
+        phi = -v * v / (2.0 * self.shaping_deceleration_mps2) / self.distance_scale_m
+        phi[stopped] = 0.0
+        return phi
+
+    def _potential(self) -> float:
+        return float(self._potentials(self._sim.sc[None], np.array([self._sim.stopped]))[0])
+
+    def _finish_steps(self, envs: Sequence["HSBrakeEnv"], wh: np.ndarray, sc: np.ndarray, commands: np.ndarray,
+                      before: tuple[np.ndarray, np.ndarray, np.ndarray]):
+        """After the simulation of a step of ``envs`` (stacked state ``wh`` (B, rows, 4), ``sc`` (B, n)):
+        observations (B, n_obs), rewards (B,), terminations (B,), infos as arrays (B, ...), and per env
+        the extra info of an ended episode (``braking``, ``terminated_on_lock``) or None."""
+        travel0, locked0, excess0 = before
+        stopped = np.array([e._sim.stopped for e in envs])
+        w = self.weights
+        travel = np.where(stopped, sc[:, S_STOP_S], sc[:, S_S])   # at the stop, the braking distance
+        terms = {
+            "distance": -w["distance"] * (travel - travel0) / self.distance_scale_m,
+            "lock": -w["lock"] * (wh[:, W_LOCKED_TIME].sum(axis=1) - locked0),
+            "creep": -w["creep"] * (wh[:, W_CREEP_EXCESS].sum(axis=1) - excess0),
+            "torque_rate": np.zeros(len(envs)),
+            "shaping": np.zeros(len(envs)),
+            "lock_termination": np.zeros(len(envs)),
+        }
+        if w["torque_rate"]:
+            last = np.array([e._last_command for e in envs])
+            terms["torque_rate"] = -w["torque_rate"] * np.abs(commands - last).sum(axis=1) / self.max_torque_nm
+        if self.shaping_deceleration_mps2 > 0.0:
+            phi = self._potentials(sc, stopped)
+            terms["shaping"] = phi - np.array([e._potential_now for e in envs])
+            for e, value in zip(envs, phi):
+                e._potential_now = float(value)
+        terminated = stopped.copy()
+        locked_early = np.zeros(len(envs), dtype=np.bool_)
+        if self.terminate_on_lock:
+            cutoff = self._sim.scenario.numerics.lock_cutoff_speed_mps
+            locked_early = ~stopped & (wh[:, W_LOCKED] == 1.0).any(axis=1) & (sc[:, S_V] > cutoff)
+            terms["lock_termination"][locked_early] = -self.lock_termination_penalty
+            terminated |= locked_early
+        reward = np.zeros(len(envs))
+        for value in terms.values():
+            reward += value
+        extras: list[dict[str, Any] | None] = [None] * len(envs)
+        for i, e in enumerate(envs):
+            e._steps += 1
+            e._last_command = commands[i]
+            e._ended = bool(terminated[i])
+            if terminated[i]:
+                extras[i] = {"braking": e.braking_summary()}
+                if locked_early[i]:
+                    extras[i]["terminated_on_lock"] = True
+        return self._observations(envs, wh, sc), reward, terminated, self._infos(wh, sc, terms), extras
+
+    def _observations(self, envs: Sequence["HSBrakeEnv"], wh: np.ndarray, sc: np.ndarray) -> np.ndarray:
+        """The observations (B, n_obs) of the class docstring, noise added per env, clipped to the bounds."""
+        obs = np.empty((wh.shape[0], self._obs_scale.shape[0]))
         st = self.observation_structure
-        obs[st["wheel_speed"]] = wh[W_OMEGA]
-        obs[st["contact_force"]] = wh[W_FC]
-        obs[st["torque"]] = wh[W_TB]
-        obs[st["deceleration"]] = -sc[S_A]
+        obs[:, st["wheel_speed"]] = wh[:, W_OMEGA]
+        obs[:, st["contact_force"]] = wh[:, W_FC]
+        obs[:, st["torque"]] = wh[:, W_TB]
+        obs[:, st["deceleration"]] = -sc[:, S_A, None]
         if self.observe_train_speed:
-            obs[st["train_speed"]] = max(sc[S_V], 0.0)
+            obs[:, st["train_speed"]] = np.maximum(sc[:, S_V, None], 0.0)
         if self.sensor_noise > 0:
-            obs += self.np_random.normal(0.0, 1.0, size=obs.size) * self._noise_std
+            for i, e in enumerate(envs):
+                obs[i] += e.np_random.normal(0.0, 1.0, size=obs.shape[1]) * self._noise_std
         obs *= self._obs_scale
         out = obs.astype(np.float32)
         return np.clip(out, self._obs_low, self._obs_high, out=out)
 
-    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
-        wh, sc = self._sim.wh, self._sim.sc
+    def _observation(self) -> np.ndarray:
+        return self._observations([self], self._sim.wh[None], self._sim.sc[None])[0]
+
+    @staticmethod
+    def _infos(wh: np.ndarray, sc: np.ndarray, terms: dict[str, np.ndarray]) -> dict[str, Any]:
+        """The per-step info of the class docstring, as arrays with a leading batch axis."""
         return {
-            "time_s": float(sc[S_T]), "travel_m": float(sc[S_S]), "speed_mps": max(float(sc[S_V]), 0.0),
-            "deceleration_mps2": -float(sc[S_A]), "creep": wh[W_CREEP].copy(), "locked": wh[W_LOCKED] == 1.0,
-            "contact_force_n": wh[W_FC].copy(), "adhesion_force_n": wh[W_F].copy(),
-            "torque_nm": wh[W_TB].copy(), "commanded_torque_nm": wh[W_TCMD].copy(),
-            "wheel_speed_rad_s": wh[W_OMEGA].copy(), "reward_terms": terms,
+            "time_s": sc[:, S_T].copy(), "travel_m": sc[:, S_S].copy(), "speed_mps": np.maximum(sc[:, S_V], 0.0),
+            "deceleration_mps2": -sc[:, S_A], "creep": wh[:, W_CREEP].copy(), "locked": wh[:, W_LOCKED] == 1.0,
+            "contact_force_n": wh[:, W_FC].copy(), "adhesion_force_n": wh[:, W_F].copy(),
+            "torque_nm": wh[:, W_TB].copy(), "commanded_torque_nm": wh[:, W_TCMD].copy(),
+            "wheel_speed_rad_s": wh[:, W_OMEGA].copy(), "reward_terms": terms,
         }
+
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        batched = {k: np.array([v]) for k, v in terms.items()}
+        return unbatch_info(self._infos(self._sim.wh[None], self._sim.sc[None], batched), 0)
 
     def braking_summary(self) -> dict[str, Any]:
         """The BrakingResult summary of the episode so far, with the episode's scenario."""

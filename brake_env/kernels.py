@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+import numba
+from numba import njit, prange
 
 from .layout import (
     HALF, BANDW,
@@ -633,6 +634,47 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
                            wheel_dofs, gcols, gmat)
             sc[S_VREF] = v_new
     return ST_OK, n_steps
+
+
+@njit(cache=True, parallel=True)
+def braking_advance_batch(active, n_steps, status, steps_done, sc, wh, zt, zdt, zddt, u, ud, udd,
+                          mt_mat, ct_mat, kt_inv,
+                          mband, c0, c1, k0, k1, k2, k3, cband, kband, lu, wheel_dofs, gcols, gmat,
+                          par, rail_starts, rail_table, profile, profile_len, spacing, r_wheel,
+                          work_t, rhs_t, ustar, work_u, lw):
+    """:func:`braking_advance` for a batch of B trains, in parallel over the trains (numba prange).
+
+    Every per-train array carries a leading train axis (B, ...); the model arrays (train matrices,
+    the speed-independent track parts, the wheel DOFs and offsets) are shared. Trains with
+    ``active[b]`` False are skipped and cost nothing. Rail tables are padded (starts with +inf, so
+    a padded stretch is never entered) and profiles are padded too: train b uses
+    ``profile[b, :profile_len[b]]``. ``status[b]`` and ``steps_done[b]`` receive what
+    :func:`braking_advance` returns for train b.
+    """
+    for b in prange(active.shape[0]):
+        if active[b]:
+            st, k = braking_advance(
+                n_steps, sc[b], wh[b], zt[b], zdt[b], zddt[b], u[b], ud[b], udd[b], mt_mat, ct_mat, kt_inv,
+                mband, c0, c1, k0, k1, k2, k3, cband[b], kband[b], lu[b], wheel_dofs, gcols[b], gmat[b],
+                par[b], rail_starts[b], rail_table[b], profile[b, :profile_len[b]], spacing[b], r_wheel,
+                work_t[b], rhs_t[b], ustar[b], work_u[b], lw[b])
+            status[b] = st
+            steps_done[b] = k
+
+
+def set_threads(n: int | None) -> int:
+    """Set the number of threads of the parallel kernels (None: every core numba sees); returns it."""
+    top = numba.config.NUMBA_NUM_THREADS
+    k = top if n is None else int(n)
+    if not 1 <= k <= top:
+        raise ValueError(f"num_threads = {n!r} is outside the allowed range [1, {top}] (the cores numba sees)")
+    numba.set_num_threads(k)
+    return k
+
+
+def max_threads() -> int:
+    """The number of threads numba can use on this machine (``NUMBA_NUM_THREADS``)."""
+    return int(numba.config.NUMBA_NUM_THREADS)
 
 
 # ---------------------------------------------------------------- track under moving point loads

@@ -66,6 +66,63 @@ def validate_torques(torques_nm: Any, name: str = "torques_nm") -> np.ndarray:
     return arr
 
 
+_MODEL_FIELDS = ("r_wheel", "mt_mat", "ct_mat", "kt_mat", "kt_inv", "kh", "cg0", "mesh", "track_matrices",
+                 "wheel_dofs", "wheel_dofs_n", "band")
+_MODELS: dict[tuple, "_Model"] = {}
+_MODELS_KEPT = 8
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The read-only arrays of one (train, track, contact, numerics, track model): shared by every
+    simulator of that model, so a batch of 1024 trains holds them once."""
+
+    r_wheel: np.ndarray
+    mt_mat: np.ndarray
+    ct_mat: np.ndarray
+    kt_mat: np.ndarray
+    kt_inv: np.ndarray
+    kh: float
+    cg0: float
+    mesh: BeamMesh | None
+    track_matrices: TrackMatrices | None
+    wheel_dofs: np.ndarray
+    wheel_dofs_n: int           # the number of track DOFs (0 on the rigid track)
+    band: dict
+
+
+def _shared_model(key: tuple, sc: Scenario) -> _Model:
+    """The model of ``key``, built once and kept (the last few models used)."""
+    try:
+        model = _MODELS.get(key)
+    except TypeError:           # an unhashable custom parameter object: build it anew
+        model, key = None, None
+    if model is not None:
+        return model
+    tr, num = sc.train, sc.numerics
+    r_wheel = np.array(tr.wheel_offsets, dtype=np.float64)
+    mt_mat, ct_mat, kt_mat = train_matrices(tr)
+    a0, a1, *_ = kernels.newmark_constants(num.time_step_s, GAMMA, BETA)
+    kt_inv = np.linalg.inv(kt_mat + a0 * mt_mat + a1 * ct_mat)
+    if sc.track_model == "mem":
+        mesh = mem_mesh(num, tuple(r_wheel))
+        tm = assemble_track_matrices(sc.track, mesh)
+        wheel_dofs = np.array([mesh.w_dof(mesh.node_index(r)) for r in r_wheel], dtype=np.int64)
+        n = mesh.n_dof
+    else:
+        mesh, tm, n = None, None, 0
+        wheel_dofs = np.zeros(4, dtype=np.int64)
+    z = np.zeros((n, BANDW))
+    band = {k: (getattr(tm, k) if tm is not None else z.copy()) for k in ("m", "c0", "c1", "k0", "k1", "k2", "k3")}
+    model = _Model(r_wheel, mt_mat, ct_mat, kt_mat, kt_inv, hertz_constant(sc.contact, tr.Rw),
+                   creep_coefficient(tr.static_wheel_load, sc.contact, tr.Rw), mesh, tm, wheel_dofs, n, band)
+    if key is not None:
+        while len(_MODELS) >= _MODELS_KEPT:
+            _MODELS.pop(next(iter(_MODELS)))
+        _MODELS[key] = model
+    return model
+
+
 class Simulator:
     """Stepping interface to the coupled train-track model.
 
@@ -82,6 +139,7 @@ class Simulator:
             raise TypeError("give either a Scenario or keyword options, not both")
         self._scenario: Scenario | None = None
         self._model_key: tuple | None = None
+        self._batch: tuple | None = None        # (BatchSimulator, index) once a batch owns the state arrays
         self.reset(scenario if scenario is not None else build_scenario(**options))
 
     # ---------------------------------------------------------------- set-up
@@ -97,18 +155,20 @@ class Simulator:
         tr, num = sc.train, sc.numerics
         key = (sc.train, sc.track, sc.contact, sc.numerics, sc.track_model)
         rebuild = self._scenario is None or key != self._model_key
+        if rebuild and self._batch is not None:
+            raise ValueError("this simulator is train of a BatchSimulator, whose trains share one model: a new "
+                             "scenario may change the speed, rail, irregularity and actuator, not the train, "
+                             "track, contact, numerics or track model")
         self._scenario = sc
         self._model_key = key
         dt = num.time_step_s
         if rebuild:
-            self.r_wheel = np.array(tr.wheel_offsets, dtype=np.float64)
-            self.mt_mat, self.ct_mat, self.kt_mat = train_matrices(tr)
-            a0, a1, *_ = kernels.newmark_constants(dt, GAMMA, BETA)
-            self.kt_inv = np.linalg.inv(self.kt_mat + a0 * self.mt_mat + a1 * self.ct_mat)
-            self.kh = hertz_constant(sc.contact, tr.Rw)
-            self.cg0 = creep_coefficient(tr.static_wheel_load, sc.contact, tr.Rw)
+            self._model = _shared_model(key, sc)
+            for name in _MODEL_FIELDS:
+                setattr(self, name, getattr(self._model, name))
         q0 = tr.static_wheel_load
-        par = np.zeros(N_PARAMS)
+        par = np.zeros(N_PARAMS) if getattr(self, "par", None) is None else self.par   # in place: a batch views it
+        par[:] = 0.0
         par[P_DT], par[P_GAMMA], par[P_BETA], par[P_KH] = dt, GAMMA, BETA, self.kh
         par[P_RW], par[P_JW], par[P_M] = tr.Rw, tr.Jw, tr.total_mass
         par[P_C0], par[P_CV], par[P_CA], par[P_G] = tr.c0, tr.cv, tr.ca, tr.g
@@ -155,23 +215,9 @@ class Simulator:
         return float(self._scenario.irregularity.spacing_m)
 
     def _build_arrays(self, sc: Scenario) -> None:
-        """Track model and work arrays: depend on the train, track, contact and numerics only."""
-        num = sc.numerics
-        if sc.track_model == "mem":
-            self.mesh: BeamMesh | None = mem_mesh(num, tuple(self.r_wheel))
-            self.track_matrices: TrackMatrices | None = assemble_track_matrices(sc.track, self.mesh)
-            self.wheel_dofs = np.array([self.mesh.w_dof(self.mesh.node_index(r)) for r in self.r_wheel],
-                                       dtype=np.int64)
-            n = self.mesh.n_dof
-        else:
-            self.mesh = None
-            self.track_matrices = None
-            self.wheel_dofs = np.zeros(4, dtype=np.int64)
-            n = 0
-        tm = self.track_matrices
+        """The per-train work arrays (the model's arrays are shared, see :func:`_shared_model`)."""
+        n = self.wheel_dofs_n
         z = np.zeros((n, BANDW))
-        self.band = {k: (getattr(tm, k) if tm is not None else z.copy()) for k in
-                     ("m", "c0", "c1", "k0", "k1", "k2", "k3")}
         self.cband, self.kband, self.lu = z.copy(), z.copy(), z.copy()
         self.gcols = np.zeros((4, n))
         self.gmat = np.zeros((4, 4))
@@ -324,17 +370,20 @@ class Simulator:
         if self.stopped:
             return True
         self.wh[W_TCMD] = tb
-        status = self._run_kernel(n_steps)
+        self._after_kernel(self._run_kernel(n_steps), tb)
+        return self.stopped
+
+    def _after_kernel(self, status: int, tb: np.ndarray, who: str = "") -> None:
+        """Take the kernel's status: raise on divergence with the time and the state, note the stop."""
         if status == ST_DIVERGED or status == ST_NO_CONVERGENCE:
             what = "diverged" if status == ST_DIVERGED else "lost convergence of the contact solve"
             raise SimulationDivergedError(
-                f"the simulation {what} at t = {self.time_s:.5f} s: speed {self.speed_mps:.4g} m/s, "
+                f"{who}the simulation {what} at t = {self.time_s:.5f} s: speed {self.speed_mps:.4g} m/s, "
                 f"travel {self.travel_m:.4g} m, wheel speeds {np.round(self.wheel_speed_rad_s, 4).tolist()} rad/s, "
                 f"contact forces {np.round(self.contact_force_n, 1).tolist()} N, "
                 f"wheel displacements {self.wh[W_UW].tolist()} m, torques {tb.tolist()} N m")
         if status == ST_STOPPED:
             self.status = ST_STOPPED
-        return self.stopped
 
     def _run_kernel(self, n_steps: int) -> int:
         b = self.band

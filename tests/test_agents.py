@@ -155,28 +155,39 @@ def test_evaluate_end_to_end_tiny(tmp_path):
     assert list(tmp_path.glob("speeds_*.png"))
 
 
-def test_potential_shaping_telescopes_and_terminate_on_lock():
-    from agents.training import PotentialShaping, TerminateOnLock
-
-    env = PotentialShaping(gym.make("HSBrakeFast-v0", initial_speed_mps=40.0), deceleration_mps2=2.5, gamma=1.0)
+def test_shaping_is_discount_free_telescopes_and_terminate_on_lock():
+    env = gym.make("HSBrakeFast-v0", initial_speed_mps=40.0, shaping_deceleration_mps2=2.5)
     env.reset(seed=0)
     action = env.unwrapped.torque_to_action(8e3)
     shaped, true = 0.0, 0.0
     while True:
         _, r, term, trunc, info = env.step(action)
         shaped += r
-        true += info["unshaped_reward"]
+        true += r - info["reward_terms"]["shaping"]
         if term or trunc:
             break
-    # with gamma = 1 the shaping sums to Phi(stop) - Phi(start) = v0^2 / (2 a_ref) / 1000 m
+    # discount-free shaping sums to Phi(stop) - Phi(start) = v0^2 / (2 a_ref) / 1000 m
     assert shaped - true == pytest.approx(40.0**2 / (2 * 2.5) / 1000.0, rel=1e-9)
-    lock = TerminateOnLock(gym.make("HSBrakeFast-v0"), penalty=1.0)
+    assert -true == pytest.approx(info["braking"]["braking_distance_m"] / 1000.0, rel=1e-12)
+    lock = gym.make("HSBrakeFast-v0", terminate_on_lock=True, lock_termination_penalty=1.0)
     lock.reset(seed=0)
     for _ in range(1000):
         _, r, term, _, info = lock.step(lock.unwrapped.torque_to_action(25e3))
         if term:
             break
     assert info.get("terminated_on_lock") and r < -1.0 and lock.unwrapped.simulator.speed_mps > 30.0
+    assert info["reward_terms"]["lock_termination"] == -1.0
+    with pytest.raises(RuntimeError, match="reset"):
+        lock.step(lock.action_space.sample())
+
+
+def test_training_config_maps_to_the_env_reward_options():
+    from agents.training import training_env_kwargs
+
+    kw = training_env_kwargs({"env_kwargs": {"rail": ["dry"]}, "shaping": {"deceleration_mps2": 2.5},
+                              "terminate_on_lock": 0.3})
+    assert kw == {"rail": ["dry"], "shaping_deceleration_mps2": 2.5, "terminate_on_lock": True,
+                  "lock_termination_penalty": 0.3}
 
 
 def test_behaviour_cloning_warm_start_end_to_end(tmp_path):

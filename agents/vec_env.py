@@ -1,0 +1,143 @@
+"""stable-baselines3 on the batched simulation: a ``VecEnv`` over :class:`brake_env.vector.HSBrakeVectorEnv`.
+
+SB3 speaks its own vector API (``reset() -> obs``; ``step_wait() -> obs, rewards, dones, infos`` with a
+list of per-env info dicts, the env reset within the step that ended it and its last observation in
+``info["terminal_observation"]``, ``info["TimeLimit.truncated"]``, ``reset_infos``). :class:`BatchedVecEnv`
+gives that API to the native vector env, so that ``VecNormalize``, ``VecMonitor``, the callbacks and
+``evaluate_policy`` work on it, and every env's simulation still advances in one parallel call.
+:class:`VecCreepFeatures` appends the creep features (:mod:`agents.features`) to any VecEnv's observations.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
+
+from brake_env.env import unbatch_info
+from brake_env.vector import HSBrakeVectorEnv
+
+from .features import creep_features
+
+__all__ = ["BatchedVecEnv", "VecCreepFeatures", "make_batched_vec_env"]
+
+
+class BatchedVecEnv(VecEnv):
+    """SB3 ``VecEnv`` API over a :class:`HSBrakeVectorEnv` (same-step autoreset, as SB3 expects).
+
+    ``envs``: the underlying :class:`~brake_env.env.HSBrakeEnv` instances (for ``get_attr``,
+    ``env_method`` and code that reads an env's layout).
+    """
+
+    def __init__(self, venv: HSBrakeVectorEnv) -> None:
+        if not isinstance(venv, HSBrakeVectorEnv):
+            raise TypeError(f"venv must be an HSBrakeVectorEnv, got {type(venv).__name__}")
+        self.venv = venv
+        self.envs = venv.envs
+        self._actions: np.ndarray | None = None
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+
+    def reset(self):
+        obs = np.empty((self.num_envs, *self.observation_space.shape), dtype=np.float32)
+        for i, env in enumerate(self.envs):
+            obs[i], self.reset_infos[i] = env.reset(seed=self._seeds[i], options=self._options[i] or None)
+        self.venv._obs[:] = obs
+        self.venv._reset_once = True
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        n = self.num_envs
+        obs, rewards, terminations, truncations, infos_b, extras = self.venv._advance(self._actions, np.arange(n))
+        self._actions = None
+        dones = terminations | truncations
+        infos: list[dict[str, Any]] = []
+        for i in range(n):
+            info = unbatch_info(infos_b, i)
+            if extras[i]:
+                info.update(extras[i])
+            info["TimeLimit.truncated"] = bool(truncations[i] and not terminations[i])
+            if dones[i]:
+                info["terminal_observation"] = obs[i].copy()
+                obs[i], self.reset_infos[i] = self.envs[i].reset()
+            infos.append(info)
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.envs[i], attr_name) for i in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for i in self._indices(indices):
+            setattr(self.envs[i], attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        return [getattr(self.envs[i], method_name)(*method_args, **method_kwargs) for i in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]      # the envs are bare HSBrakeEnv instances
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [env.render() if env.render_mode == "rgb_array" else None for env in self.envs]
+
+
+class VecCreepFeatures(VecEnvWrapper):
+    """Observations followed by the 4 creep estimates of :func:`agents.features.creep_features`
+    (terminal observations too), for any VecEnv of HSBrake envs."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        base = venv.observation_space
+        self.structure = dict(venv.get_attr("observation_structure", [0])[0])
+        self.wheel_radius_m = float(venv.get_attr("wheel_radius_m", [0])[0])
+        n = base.shape[0]
+        self._base_structure = dict(self.structure)
+        self.structure["creep_estimate"] = slice(n, n + 4)
+        space = gym.spaces.Box(np.concatenate([base.low, np.full(4, -1.0, dtype=np.float32)]),
+                               np.concatenate([base.high, np.full(4, 1.0, dtype=np.float32)]), dtype=np.float32)
+        super().__init__(venv, observation_space=space)
+
+    def _features(self, obs: np.ndarray) -> np.ndarray:
+        feats = creep_features(obs, self._base_structure, self.wheel_radius_m).astype(np.float32)
+        return np.concatenate([obs, feats], axis=-1)
+
+    def reset(self):
+        return self._features(self.venv.reset())
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = self._features(info["terminal_observation"])
+        return self._features(obs), rewards, dones, infos
+
+
+def make_batched_vec_env(env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict[str, Any] | None = None,
+                         num_threads: int | None = None) -> BatchedVecEnv:
+    """``gymnasium.make_vec(env_id, n_envs, "vector_entry_point", **env_kwargs)`` for SB3, seeded
+    as SB3's ``make_vec_env`` seeds (env i with ``seed + i``)."""
+    import brake_env  # noqa: F401  (registers the ids)
+
+    env_id = env_id.split(":", 1)[1] if ":" in env_id else env_id
+    venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point",
+                        num_threads=num_threads, **(env_kwargs or {}))
+    out = BatchedVecEnv(venv)
+    if seed is not None:
+        out.seed(seed)
+    return out
