@@ -123,6 +123,31 @@ def _shared_model(key: tuple, sc: Scenario) -> _Model:
     return model
 
 
+_INITIALS: dict[Scenario, dict[str, np.ndarray]] = {}
+_INITIALS_KEPT = 16
+
+
+def _cached_initial(sc: Scenario) -> dict[str, np.ndarray] | None:
+    """The post-run-in state of a scenario computed before (it is deterministic), or None.
+
+    Simulators of one scenario (the trains of a batch, evaluation episodes) then skip the
+    equilibrium and the 1 s run-in. The arrays are only ever copied from, never written."""
+    try:
+        return _INITIALS.get(sc)
+    except TypeError:           # an unhashable custom parameter object
+        return None
+
+
+def _keep_initial(sc: Scenario, state: dict[str, np.ndarray]) -> None:
+    try:
+        hash(sc)
+    except TypeError:
+        return
+    while len(_INITIALS) >= _INITIALS_KEPT:
+        _INITIALS.pop(next(iter(_INITIALS)))
+    _INITIALS[sc] = state
+
+
 class Simulator:
     """Stepping interface to the coupled train-track model.
 
@@ -292,6 +317,8 @@ class Simulator:
     def _initial_state(self) -> None:
         """Static equilibrium, then the run-in at constant speed; the result is cached per scenario."""
         if self._initial is None:
+            self._initial = _cached_initial(self._scenario)
+        if self._initial is None:
             run_in = self._scenario.numerics.run_in_s
             v0 = self._scenario.initial_speed_mps
             s0 = -v0 * self._scenario.numerics.steps(run_in) * self.par[P_DT] if run_in > 0 else 0.0
@@ -303,6 +330,7 @@ class Simulator:
                 finally:
                     self.par[P_HOLD] = 0.0
             self._initial = {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
+            _keep_initial(self._scenario, self._initial)
         for k, arr in self._initial.items():
             getattr(self, k)[...] = arr
         tr = self._scenario.train
