@@ -10,11 +10,11 @@ HSBrake-v0:
       initial_speed_mps: [50.0, 90.0]
       rail: [dry, dry, wet, change]
       irregularity: [sinusoid, random, smooth]
-    n_envs: 4
+    n_envs: 32
     vec_env: batched
     normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
     policy: MlpPolicy
-    n_steps: 512
+    n_steps: 64
     batch_size: 256
     n_epochs: 3
     learning_rate: 1.0e-5
@@ -57,11 +57,11 @@ HSBrakeFast-v0:
   ppo:
     features: creep
     env_kwargs: {initial_speed_mps: [50.0, 90.0], rail: [dry, wet, change]}
-    n_envs: 4
+    n_envs: 32
     vec_env: batched
     normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
     policy: MlpPolicy
-    n_steps: 512
+    n_steps: 64
     batch_size: 256
     n_epochs: 10
     learning_rate: 3.0e-4

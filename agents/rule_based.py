@@ -9,11 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from brake_env.simulator import run_braking, Simulator
+from brake_env.batch import BatchSimulator
+from brake_env.kernels import max_threads
+from brake_env.layout import W_LOCKED_TIME
 
 from .base import Controller
 
-__all__ = ["ConstantTorque", "OptimalConstantTorque", "WheelSlideProtection", "SlipPI", "optimal_constant_torque"]
+__all__ = ["ConstantTorque", "OptimalConstantTorque", "WheelSlideProtection", "SlipPI", "optimal_constant_torque",
+           "lock_flags"]
 
 
 class ConstantTorque(Controller):
@@ -46,17 +49,38 @@ def scenario_key(scenario) -> str:
     return h.hexdigest()[:24]
 
 
-def _locks(scenario, torque: float) -> bool:
-    sim = Simulator(scenario)
-    r = run_braking(sim, torque)
-    return max(r.locked_duration_s) > 0.0
+def lock_flags(scenario, torques_nm, chunk_s: float = 0.05) -> np.ndarray:
+    """For each constant torque (all wheels, N m): does any wheel lock at any time of the stop?
+
+    The torques run as one batch (:class:`brake_env.batch.BatchSimulator`, in parallel over the
+    cores), and a train leaves the batch as soon as a wheel locks: a locking run costs only its
+    time to the lock. A run that neither locks nor stops within ``max_duration_s`` counts as not
+    locking (it is a train too weakly braked to stop in time)."""
+    torques = np.atleast_1d(np.asarray(torques_nm, dtype=np.float64))
+    batch = BatchSimulator([scenario] * torques.shape[0])
+    tb = np.repeat(torques[:, None], 4, axis=1)
+    steps = scenario.numerics.steps(chunk_s)
+    limit = scenario.numerics.max_duration_s
+    locked = np.zeros(torques.shape[0], dtype=np.bool_)
+    running = np.ones(torques.shape[0], dtype=np.bool_)
+    wh = batch.state["wh"]
+    while running.any():
+        batch.advance_steps(tb, steps, mask=running)
+        locked |= running & (wh[:, W_LOCKED_TIME].max(axis=1) > 0.0)
+        for i, sim in enumerate(batch.simulators):
+            if running[i] and (locked[i] or sim.stopped or sim.time_s >= limit):
+                running[i] = False
+    return locked
 
 
 def optimal_constant_torque(scenario, tolerance_nm: float = 10.0, high_nm: float = 25e3,
-                            use_cache: bool = True) -> float:
-    """The largest constant torque (all wheels, N m) at which no wheel ever locks, by bisection.
+                            use_cache: bool = True, points: int | None = None) -> float:
+    """The largest constant torque (all wheels, N m) at which no wheel ever locks, to ``tolerance_nm``.
 
-    Cached in memory and on disk (``$HSBRAKE_CACHE`` or ``~/.cache/hsbrake``) by the scenario's hash.
+    A multi-section search: each round tries ``points`` torques spread over the bracket at once
+    (default: one per core, at least 2) with :func:`lock_flags`, and keeps the sub-bracket between
+    the strongest torque that did not lock and the weakest that did. Cached in memory and on disk
+    (``$HSBRAKE_CACHE`` or ``~/.cache/hsbrake``) by the scenario's hash.
     """
     key = f"{scenario_key(scenario)}:{tolerance_nm:g}:{high_nm:g}"
     path = _cache_dir() / "optimal_constant_torque.json"
@@ -68,17 +92,20 @@ def optimal_constant_torque(scenario, tolerance_nm: float = 10.0, high_nm: float
             cache = {}
         if key in cache:
             return float(cache[key])
+    k = max(2, max_threads()) if points is None else int(points)
+    if k < 1:
+        raise ValueError(f"points = {points!r} is outside the allowed range [1, inf)")
     lo, hi = 0.0, float(high_nm)
-    if not _locks(scenario, hi):
+    if not lock_flags(scenario, [hi])[0]:
         best = hi
     else:
         while hi - lo > tolerance_nm:
-            mid = 0.5 * (lo + hi)
-            if _locks(scenario, mid):
-                hi = mid
-            else:
-                lo = mid
-        best = lo
+            trial = lo + (hi - lo) * np.arange(1, k + 1) / (k + 1)
+            flags = lock_flags(scenario, trial)
+            first = int(np.argmax(flags)) if flags.any() else k
+            lo = trial[first - 1] if first > 0 else lo
+            hi = trial[first] if first < k else hi
+        best = float(lo)
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         cache[key] = best

@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-from brake_env.env import unbatch_info
+from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
 from .features import creep_features
@@ -59,16 +59,14 @@ class BatchedVecEnv(VecEnv):
         obs, rewards, terminations, truncations, infos_b, extras = self.venv._advance(self._actions, np.arange(n))
         self._actions = None
         dones = terminations | truncations
-        infos: list[dict[str, Any]] = []
-        for i in range(n):
-            info = unbatch_info(infos_b, i)
+        infos = unbatch_infos(infos_b, n)
+        for i, info in enumerate(infos):
             if extras[i]:
                 info.update(extras[i])
             info["TimeLimit.truncated"] = bool(truncations[i] and not terminations[i])
             if dones[i]:
                 info["terminal_observation"] = obs[i].copy()
                 obs[i], self.reset_infos[i] = self.envs[i].reset()
-            infos.append(info)
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

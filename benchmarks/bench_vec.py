@@ -12,7 +12,7 @@ the batch size N and the thread count, memory per env, and PPO through train.py 
 - Memory: resident memory added by a vector env of 1024 envs (and of 64), per env.
 - PPO: ``python train.py --algo ppo --env HSBrake-v0`` for the same number of steps with the
   repository's PPO hyperparameters, today's way (``vec_env: dummy``, 4 envs x 512 steps) and
-  batched (``vec_env: batched``, 16 envs x 128 steps, the same 2048 steps per update), without the
+  batched (``vec_env: batched``, 32 envs x 64 steps, the same 2048 steps per update: the shipped setting), without the
   warm start and the periodic evaluation; the steps/s each run prints, in one table.
 """
 
@@ -104,7 +104,7 @@ def memory(sizes: list[int]) -> None:
 def ppo(timesteps: int) -> None:
     runs = {
         "dummy, 4 envs x 512 (today)": ["vec_env=dummy", "n_envs=4", "n_steps=512"],
-        "batched, 16 envs x 128": ["vec_env=batched", "n_envs=16", "n_steps=128"],
+        "batched, 32 envs x 64": ["vec_env=batched", "n_envs=32", "n_steps=64"],
     }
     common = ["pretrain=null", "eval_freq=1000000000", "checkpoint_freq=1000000000"]
     rates = {}
@@ -132,6 +132,7 @@ def main() -> int:
     p.add_argument("--quick", action="store_true", help="fewer sizes and rounds")
     p.add_argument("--no-ppo", action="store_true")
     p.add_argument("--no-memory", action="store_true")
+    p.add_argument("--no-throughput", action="store_true")
     p.add_argument("--ppo-steps", type=int, default=30_000)
     args = p.parse_args()
     top = kernels.max_threads()
@@ -145,8 +146,9 @@ def main() -> int:
     print(f"warm-up (numba compile or cache load): {time.perf_counter() - t0:.1f} s; "
           f"threading layer {numba.threading_layer()}")
     sizes = [1, 8, 32] if args.quick else [1, 2, 4, 8, 16, 32, 64]
-    threads = sorted({1, top})if args.quick else list(range(1, top + 1))
-    throughput(sizes, threads, rounds=3 if args.quick else 5, seconds=0.5 if args.quick else 1.0)
+    threads = sorted({1, top}) if args.quick else list(range(1, top + 1))
+    if not args.no_throughput:
+        throughput(sizes, threads, rounds=3 if args.quick else 5, seconds=0.5 if args.quick else 1.0)
     if not args.no_memory:
         memory([64, 1024] if not args.quick else [64])
     if not args.no_ppo:

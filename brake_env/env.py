@@ -14,7 +14,23 @@ from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_ad
 from .layout import S_A, S_S, S_STOP_S, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
 
-__all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_info"]
+__all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_info", "unbatch_infos"]
+
+
+def unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """Every entry of batched infos at once: ``[unbatch_info(infos, i) for i in range(n)]``, column by
+    column (for SB3's list of per-env info dicts)."""
+    cols: dict[str, Any] = {}
+    for key, value in infos.items():
+        if key[:1] == "_":
+            continue
+        if isinstance(value, dict):
+            cols[key] = unbatch_infos(value, n)
+        elif value.ndim == 1 and value.dtype != object:
+            cols[key] = value.tolist()
+        else:
+            cols[key] = list(value)
+    return [{key: col[i] for key, col in cols.items()} for i in range(n)]
 
 
 def unbatch_info(infos: dict[str, Any], i: int) -> dict[str, Any]:

@@ -47,6 +47,17 @@ def test_optimal_constant_torque_locks_no_wheel_and_the_next_torque_up_does():
     assert agent.torque_nm == t_opt and max(r.locked_time_s) == 0.0
 
 
+def test_batched_lock_flags_agree_with_full_braking_runs():
+    from agents.rule_based import lock_flags
+
+    scenario = brake_env.build_scenario(40.0, "wet", "rigid", irregularity="smooth")
+    torques = [3e3, 6e3, 9e3, 20e3]
+    flags = lock_flags(scenario, torques)
+    full = [max(brake_env.simulator.run_braking(brake_env.Simulator(scenario), t).locked_duration_s) > 0.0
+            for t in torques]
+    assert flags.tolist() == full and not full[0] and full[-1]
+
+
 def test_slip_pi_brakes_closer_to_the_limit_than_the_optimal_constant():
     env = gym.make("HSBrakeFast-v0")
     pi = run_episode(env, SlipPI(), seed=0)
