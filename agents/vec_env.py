@@ -41,8 +41,9 @@ class BatchedVecEnv(VecEnv):
 
     def reset(self):
         obs = np.empty((self.num_envs, *self.observation_space.shape), dtype=np.float32)
+        self.venv._run_in_ahead(range(self.num_envs), self._seeds, None)
         for i, env in enumerate(self.envs):
-            obs[i], self.reset_infos[i] = env.reset(seed=self._seeds[i], options=self._options[i] or None)
+            obs[i], self.reset_infos[i] = self.venv._reset_env(i, seed=self._seeds[i], options=self._options[i] or None)
         self.venv._obs[:] = obs
         self.venv._reset_once = True
         self._reset_seeds()
@@ -66,7 +67,7 @@ class BatchedVecEnv(VecEnv):
             info["TimeLimit.truncated"] = bool(truncations[i] and not terminations[i])
             if dones[i]:
                 info["terminal_observation"] = obs[i].copy()
-                obs[i], self.reset_infos[i] = self.envs[i].reset()
+                obs[i], self.reset_infos[i] = self.venv._reset_env(i)
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

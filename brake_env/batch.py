@@ -169,14 +169,15 @@ class BatchSimulator:
             kernels.set_threads(self.num_threads)
         st, mb = self._store, self._model.band
         model = self._model
+        order = np.flatnonzero(active)
         kernels.braking_advance_batch(
-            active, int(n_steps), self._status, self._steps, st["sc"], st["wh"], st["zt"], st["zdt"], st["zddt"],
+            order, int(n_steps), self._status, self._steps, st["sc"], st["wh"], st["zt"], st["zdt"], st["zddt"],
             st["u"], st["ud"], st["udd"], model.mt_mat, model.ct_mat, model.kt_inv,
             mb["m"], mb["c0"], mb["c1"], mb["k0"], mb["k1"], mb["k2"], mb["k3"], st["cband"], st["kband"], st["lu"],
             model.wheel_dofs, st["gcols"], st["gmat"], st["par"], self._rail_starts, self._rail_table,
             self._profile, self._profile_len, self._spacing, model.r_wheel,
             st["work_t"], st["rhs_t"], st["ustar"], st["work_u"], st["lw"])
-        for i in np.flatnonzero(active):
+        for i in order:
             sims[i]._after_kernel(int(self._status[i]), tb[i], who=f"train {i}: ")
         return self.stopped
 

@@ -315,9 +315,10 @@ class HSBrakeEnv(gym.Env):
     def _check_irregularity(cls, value: Any) -> Any:
         return cls._check_choices("irregularity", value, IRREGULARITY_CHOICES, (Irregularity,))
 
-    def _choose(self, choices: tuple[str, ...]) -> str:
+    @staticmethod
+    def _choose(choices: tuple[str, ...], rng: np.random.Generator) -> str:
         """One of the choices, uniformly (no draw when there is only one)."""
-        return choices[int(self.np_random.integers(len(choices)))] if len(choices) > 1 else choices[0]
+        return choices[int(rng.integers(len(choices)))] if len(choices) > 1 else choices[0]
 
     # ---------------------------------------------------------------- scenarios
     def _scenario(self, v0: float, rail: Any, irregularity: Irregularity):
@@ -340,22 +341,34 @@ class HSBrakeEnv(gym.Env):
             return Irregularity.random(np.random.default_rng(0), self.irregularity_level)
         return Irregularity.sinusoid() if spec[0] == "sinusoid" else Irregularity.smooth()
 
-    def _draw_rail(self, spec: Any) -> tuple[Any, str, float | None]:
+    def _draw_scenario(self, rng: np.random.Generator, options: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+        """The episode's scenario, drawn from ``rng`` (the env's ``np_random`` at reset; a copy of it to
+        predict the next episode, brake_env.vector), and its labels."""
+        speed = self._check_speed(options["initial_speed_mps"]) if "initial_speed_mps" in options else self._speed_range
+        rail_spec = self._check_rail(options["rail"]) if "rail" in options else self._rail_spec
+        irr_spec = self._check_irregularity(options["irregularity"]) if "irregularity" in options else self._irr_spec
+        v0 = speed[0] if speed[0] == speed[1] else float(rng.uniform(*speed))
+        rail, rail_label, wet_start = self._draw_rail(rail_spec, rng)
+        irregularity, irr_label = self._draw_irregularity(irr_spec, rng)
+        return self._scenario(v0, rail, irregularity), {"initial_speed_mps": v0, "rail": rail_label,
+                                                        "wet_start_m": wet_start, "irregularity": irr_label}
+
+    def _draw_rail(self, spec: Any, rng: np.random.Generator) -> tuple[Any, str, float | None]:
         if isinstance(spec, (AdhesionParams, RailCondition)):
             return spec, getattr(spec, "label", getattr(spec, "name", "custom")), None
-        choice = self._choose(spec)
+        choice = self._choose(spec, rng)
         if choice == "change":
-            start = float(self.np_random.uniform(*self.wet_start_m))
+            start = float(rng.uniform(*self.wet_start_m))
             until = None if self.wet_length_m is None else start + self.wet_length_m
             return RailCondition.change(DRY, WET, start, until), "change", start
         return as_adhesion(choice), choice, None
 
-    def _draw_irregularity(self, spec: Any) -> tuple[Irregularity, str]:
+    def _draw_irregularity(self, spec: Any, rng: np.random.Generator) -> tuple[Irregularity, str]:
         if isinstance(spec, Irregularity):
             return spec, spec.kind
-        choice = self._choose(spec)
+        choice = self._choose(spec, rng)
         if choice == "random":
-            return Irregularity.random(self.np_random, self.irregularity_level), "random"
+            return Irregularity.random(rng, self.irregularity_level), "random"
         if choice == "sinusoid":
             return self._sinusoid, "sinusoid"
         return self._smooth, "smooth"
@@ -370,13 +383,9 @@ class HSBrakeEnv(gym.Env):
         unknown = set(options) - {"initial_speed_mps", "rail", "irregularity"}
         if unknown:
             raise ValueError(f"reset options {sorted(unknown)} unknown; allowed: initial_speed_mps, rail, irregularity")
-        speed = self._check_speed(options["initial_speed_mps"]) if "initial_speed_mps" in options else self._speed_range
-        rail_spec = self._check_rail(options["rail"]) if "rail" in options else self._rail_spec
-        irr_spec = self._check_irregularity(options["irregularity"]) if "irregularity" in options else self._irr_spec
-        v0 = speed[0] if speed[0] == speed[1] else float(self.np_random.uniform(*speed))
-        rail, rail_label, wet_start = self._draw_rail(rail_spec)
-        irregularity, irr_label = self._draw_irregularity(irr_spec)
-        scenario = self._scenario(v0, rail, irregularity)
+        scenario, episode = self._draw_scenario(self.np_random, options)
+        v0, rail_label, wet_start, irr_label = (episode["initial_speed_mps"], episode["rail"], episode["wet_start_m"],
+                                                episode["irregularity"])
         current = self._sim.scenario
         if (scenario.initial_speed_mps == current.initial_speed_mps and scenario.rail == current.rail
                 and scenario.irregularity == current.irregularity):

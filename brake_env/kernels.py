@@ -637,7 +637,7 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
 
 
 @njit(cache=True, parallel=True)
-def braking_advance_batch(active, n_steps, status, steps_done, sc, wh, zt, zdt, zddt, u, ud, udd,
+def braking_advance_batch(order, n_steps, status, steps_done, sc, wh, zt, zdt, zddt, u, ud, udd,
                           mt_mat, ct_mat, kt_inv,
                           mband, c0, c1, k0, k1, k2, k3, cband, kband, lu, wheel_dofs, gcols, gmat,
                           par, rail_starts, rail_table, profile, profile_len, spacing, r_wheel,
@@ -645,21 +645,22 @@ def braking_advance_batch(active, n_steps, status, steps_done, sc, wh, zt, zdt, 
     """:func:`braking_advance` for a batch of B trains, in parallel over the trains (numba prange).
 
     Every per-train array carries a leading train axis (B, ...); the model arrays (train matrices,
-    the speed-independent track parts, the wheel DOFs and offsets) are shared. Trains with
-    ``active[b]`` False are skipped and cost nothing. Rail tables are padded (starts with +inf, so
+    the speed-independent track parts, the wheel DOFs and offsets) are shared. Only the trains
+    listed in ``order`` advance (the others cost nothing); the loop runs over that list, so that
+    the threads share the active trains evenly wherever they sit in the batch. Rail tables are padded (starts with +inf, so
     a padded stretch is never entered) and profiles are padded too: train b uses
     ``profile[b, :profile_len[b]]``. ``status[b]`` and ``steps_done[b]`` receive what
     :func:`braking_advance` returns for train b.
     """
-    for b in prange(active.shape[0]):
-        if active[b]:
-            st, k = braking_advance(
-                n_steps, sc[b], wh[b], zt[b], zdt[b], zddt[b], u[b], ud[b], udd[b], mt_mat, ct_mat, kt_inv,
-                mband, c0, c1, k0, k1, k2, k3, cband[b], kband[b], lu[b], wheel_dofs, gcols[b], gmat[b],
-                par[b], rail_starts[b], rail_table[b], profile[b, :profile_len[b]], spacing[b], r_wheel,
-                work_t[b], rhs_t[b], ustar[b], work_u[b], lw[b])
-            status[b] = st
-            steps_done[b] = k
+    for j in prange(order.shape[0]):
+        b = order[j]
+        st, k = braking_advance(
+            n_steps, sc[b], wh[b], zt[b], zdt[b], zddt[b], u[b], ud[b], udd[b], mt_mat, ct_mat, kt_inv,
+            mband, c0, c1, k0, k1, k2, k3, cband[b], kband[b], lu[b], wheel_dofs, gcols[b], gmat[b],
+            par[b], rail_starts[b], rail_table[b], profile[b, :profile_len[b]], spacing[b], r_wheel,
+            work_t[b], rhs_t[b], ustar[b], work_u[b], lw[b])
+        status[b] = st
+        steps_done[b] = k
 
 
 def set_threads(n: int | None) -> int:

@@ -165,6 +165,7 @@ class Simulator:
         self._scenario: Scenario | None = None
         self._model_key: tuple | None = None
         self._batch: tuple | None = None        # (BatchSimulator, index) once a batch owns the state arrays
+        self._prepared: tuple | None = None     # (scenario, post-run-in state) computed ahead of a reset
         self.reset(scenario if scenario is not None else build_scenario(**options))
 
     # ---------------------------------------------------------------- set-up
@@ -316,21 +317,19 @@ class Simulator:
 
     def _initial_state(self) -> None:
         """Static equilibrium, then the run-in at constant speed; the result is cached per scenario."""
+        if self._initial is None and self._prepared is not None and self._prepared[0] == self._scenario:
+            self._initial = self._prepared[1]       # run in ahead of time (brake_env.vector pre-warms)
         if self._initial is None:
             self._initial = _cached_initial(self._scenario)
         if self._initial is None:
-            run_in = self._scenario.numerics.run_in_s
-            v0 = self._scenario.initial_speed_mps
-            s0 = -v0 * self._scenario.numerics.steps(run_in) * self.par[P_DT] if run_in > 0 else 0.0
-            self._equilibrium_state(s0)      # braking then starts at the fixed-frame origin x = 0
-            if run_in > 0:
-                self.par[P_HOLD] = 1.0
+            remaining = self.begin_run_in()
+            if remaining > 0:
                 try:
-                    self._run_kernel(self._scenario.numerics.steps(run_in))
+                    self._run_kernel(remaining)
                 finally:
                     self.par[P_HOLD] = 0.0
-            self._initial = {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
-            _keep_initial(self._scenario, self._initial)
+            self._initial = self.end_run_in()
+        self._prepared = None
         for k, arr in self._initial.items():
             getattr(self, k)[...] = arr
         tr = self._scenario.train
@@ -356,6 +355,32 @@ class Simulator:
         self.wh[W_LOCKED] = 0.0
         self.wh[W_LOCK_AT_CUT] = -1.0
         self.status = 0
+
+    def begin_run_in(self, scenario: Scenario | None = None) -> int:
+        """Set up the static equilibrium of ``scenario`` (default: the current one) at the start of its
+        run-in and hold the train at constant speed; returns the run-in's number of time steps.
+
+        The run-in then advances as ordinary kernel steps (in one call or many, alone or in a
+        batch: the same arithmetic), and :meth:`end_run_in` takes the resulting state."""
+        if scenario is not None and scenario is not self._scenario:
+            if not isinstance(scenario, Scenario):
+                raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+            self._build(scenario)
+        run_in = self._scenario.numerics.run_in_s
+        n = self._scenario.numerics.steps(run_in) if run_in > 0 else 0
+        v0 = self._scenario.initial_speed_mps
+        s0 = -v0 * n * self.par[P_DT] if n > 0 else 0.0
+        self._equilibrium_state(s0)          # braking then starts at the fixed-frame origin x = 0
+        self.status = 0
+        self.par[P_HOLD] = 1.0 if n > 0 else 0.0
+        return n
+
+    def end_run_in(self) -> dict[str, np.ndarray]:
+        """The post-run-in state (a copy), kept in the per-scenario cache."""
+        self.par[P_HOLD] = 0.0
+        state = {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
+        _keep_initial(self._scenario, state)
+        return state
 
     def _equilibrium_state(self, s0: float) -> None:
         sc = self._scenario

@@ -17,8 +17,11 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+import copy
+
 from .batch import BatchSimulator
 from .env import HSBrakeEnv, unbatch_info
+from .simulator import Simulator, _cached_initial
 
 __all__ = ["HSBrakeVectorEnv", "stack_infos", "with_masks"]
 
@@ -88,7 +91,7 @@ class HSBrakeVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, num_threads: int | None = None,
-                 render_mode: str | None = None, **env_kwargs: Any) -> None:
+                 prewarm: bool = True, render_mode: str | None = None, **env_kwargs: Any) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs = {num_envs!r} is outside the allowed range [1, inf) (an integer)")
         if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
@@ -107,8 +110,21 @@ class HSBrakeVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self.envs = [HSBrakeEnv(render_mode=render_mode if i == 0 else None, **env_kwargs)
                      for i in range(self.num_envs)]
-        self.batch = BatchSimulator([env.simulator for env in self.envs], num_threads=num_threads)
         first = self.envs[0]
+        if not isinstance(prewarm, (bool, np.bool_)):
+            raise ValueError(f"prewarm = {prewarm!r}: must be True or False")
+        # Pre-warming: the next episode of env i is predicted from a copy of its np_random (exact when
+        # nothing else draws from it during the episode, i.e. without sensor noise) and its 1 s run-in
+        # advances in a shadow train of the batch, in parallel with the running envs, so that the
+        # reset finds it done. A wrong prediction is only a cache miss: the reset runs in as usual.
+        self.prewarm = bool(prewarm) and first.sensor_noise == 0.0
+        # the shadows also run the run-ins of an explicit reset() in parallel (exact with noise too)
+        shadows = [Simulator(first.simulator.scenario) for _ in self.envs]
+        self.batch = BatchSimulator([env.simulator for env in self.envs] + shadows, num_threads=num_threads)
+        self._shadows = self.batch.simulators[self.num_envs:]
+        self._shadow_left = np.zeros(self.num_envs, dtype=np.int64)
+        self._shadow_scenario: list[Any] = [None] * self.num_envs
+        self.prewarm_hits = 0
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -116,8 +132,8 @@ class HSBrakeVectorEnv(VectorEnv):
         self._steps_per_control = first._steps_per_control
         self._obs = np.zeros((self.num_envs, *self.single_observation_space.shape), dtype=np.float32)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
-        self._commands = np.zeros((self.num_envs, 4))
-        self._running = np.zeros(self.num_envs, dtype=np.bool_)
+        self._commands = np.zeros((self.batch.size, 4))
+        self._running = np.zeros(self.batch.size, dtype=np.bool_)
         self._reset_once = False
 
     # ---------------------------------------------------------------- Gymnasium API
@@ -141,8 +157,9 @@ class HSBrakeVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask'] = {mask!r}: must be a bool array of shape ({self.num_envs},) "
                                  "with at least one True")
         per_env: list[dict[str, Any] | None] = [None] * self.num_envs
+        self._run_in_ahead(np.flatnonzero(mask), seeds, options)
         for i in np.flatnonzero(mask):
-            self._obs[i], per_env[i] = self.envs[i].reset(seed=seeds[i], options=options or None)
+            self._obs[i], per_env[i] = self._reset_env(i, seed=seeds[i], options=options or None)
             self._autoreset[i] = False
         self._reset_once = True
         return self._obs.copy(), stack_infos(per_env)
@@ -171,11 +188,11 @@ class HSBrakeVectorEnv(VectorEnv):
                     info.update(extras_r[j])
                 if same_step and ended[i]:
                     final_obs = obs[i].copy()
-                    obs[i], reset_info = self.envs[i].reset()
+                    obs[i], reset_info = self._reset_env(i)
                     info = {"final_obs": final_obs, "final_info": info, **reset_info}
                 per_env[i] = info
             for i in np.flatnonzero(resetting):
-                obs[i], per_env[i] = self.envs[i].reset()
+                obs[i], per_env[i] = self._reset_env(i)
             infos = stack_infos(per_env)
         self._autoreset = ended if not same_step else np.zeros(n, np.bool_)
         return obs.copy(), rewards, terminations, truncations, infos
@@ -202,12 +219,18 @@ class HSBrakeVectorEnv(VectorEnv):
         commands = self._commands
         commands[run] = commands_r
         state = self.batch.state
-        wh, sc = state["wh"], state["sc"]
+        wh, sc = state["wh"][:n], state["sc"][:n]
         before = lead._measure(wh, sc)
         running = self._running
         running[:] = False
         running[run] = True
+        if self.prewarm:
+            running[n:] = self._shadow_left >= self._steps_per_control
         self.batch.advance_steps(commands, self._steps_per_control, mask=running)
+        if self.prewarm:
+            self._shadow_left[running[n:]] -= self._steps_per_control
+            for i in np.flatnonzero(running[n:] & (self._shadow_left < self._steps_per_control)):
+                self._finish_shadow(i)
         envs = self.envs if all_run else [self.envs[i] for i in run]
         if not all_run:
             wh, sc = wh[run], sc[run]
@@ -217,6 +240,66 @@ class HSBrakeVectorEnv(VectorEnv):
         truncations = (np.array([e._steps >= limit for e in envs]) if limit is not None
                        else np.zeros(len(envs), dtype=np.bool_))
         return obs, rewards, terminations, truncations, infos, extras
+
+    # ---------------------------------------------------------------- resets and pre-warming
+    def _reset_env(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset env i (taking its pre-warmed run-in if it is the scenario drawn), then pre-warm the next."""
+        env = self.envs[i]
+        if self.prewarm and self._shadow_scenario[i] is not None:
+            self._finish_shadow(i)
+        prepared = env.simulator._prepared
+        out = env.reset(seed=seed, options=options)
+        if prepared is not None and env.simulator.scenario == prepared[0]:
+            self.prewarm_hits += 1
+        if self.prewarm:
+            self._predict(i)
+        return out
+
+    def _run_in_ahead(self, indices: Sequence[int], seeds: Sequence[int | None], options: dict[str, Any] | None) -> None:
+        """Before resetting ``indices`` with these seeds and options: draw each env's scenario as its
+        reset will (from a copy of the generator the seed gives), and run their run-ins in one
+        parallel batch call, so that the resets find them done."""
+        from gymnasium.utils import seeding
+
+        scheduled: list[Any] = []
+        mask = np.zeros(self.batch.size, dtype=np.bool_)
+        for i in indices:
+            env = self.envs[i]
+            rng = seeding.np_random(seeds[i])[0] if seeds[i] is not None else copy.deepcopy(env.np_random)
+            scenario, _ = env._draw_scenario(rng, dict(options or {}))
+            if (scenario == env.simulator.scenario or _cached_initial(scenario) is not None
+                    or any(scenario == other for other in scheduled)):
+                continue
+            self._shadow_left[i] = self._shadows[i].begin_run_in(scenario)
+            self._shadow_scenario[i] = scenario
+            scheduled.append(scenario)
+            mask[self.num_envs + i] = True
+        if mask.any():
+            steps = int(self._shadow_left[np.flatnonzero(mask[self.num_envs:])].min())
+            self.batch.advance_steps(np.zeros((self.batch.size, 4)), steps, mask=mask)
+            self._shadow_left[mask[self.num_envs:]] -= steps
+            for i in np.flatnonzero(mask[self.num_envs:]):
+                self._finish_shadow(i)
+
+    def _predict(self, i: int) -> None:
+        """Start the run-in of env i's next episode (autoreset: no seed, no options) in its shadow."""
+        env = self.envs[i]
+        scenario, _ = env._draw_scenario(copy.deepcopy(env.np_random), {})
+        if scenario == env.simulator.scenario or _cached_initial(scenario) is not None:
+            return                                   # the reset will find its state cached
+        self._shadow_left[i] = self._shadows[i].begin_run_in(scenario)
+        self._shadow_scenario[i] = scenario
+
+    def _finish_shadow(self, i: int) -> None:
+        """Complete shadow i's run-in (the few steps a control interval does not divide, or all of
+        them if its env ends first) and hand the state to env i's simulator."""
+        shadow = self._shadows[i]
+        left = int(self._shadow_left[i])
+        if left > 0:
+            shadow._run_kernel(left)
+        self.envs[i].simulator._prepared = (self._shadow_scenario[i], shadow.end_run_in())
+        self._shadow_left[i] = 0
+        self._shadow_scenario[i] = None
 
     def render(self):
         return self.envs[0].render()

@@ -71,6 +71,21 @@ def test_native_vector_env_equals_sync_vector_env_of_single_envs_across_autorese
     assert ends >= 4
 
 
+def test_prewarmed_run_ins_give_the_same_episodes_and_are_used():
+    # no sensor noise: the next episode's run-in is computed ahead in a shadow train of the batch
+    kwargs = dict(FAST, sensor_noise=0.0, max_episode_steps=120)
+    native = gym.make_vec("HSBrakeRandom-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    assert native.unwrapped.prewarm
+    ends = _compare_with_sync("HSBrakeRandom-v0", 2, 400, AutoresetMode.SAME_STEP, **kwargs)
+    assert ends >= 4
+    native.reset(seed=1)
+    for _ in range(400):
+        native.step(np.full((2, 4), -0.5, np.float32))
+    assert native.unwrapped.prewarm_hits >= 4
+    noisy = gym.make_vec("HSBrakeRandom-v0", num_envs=2, vectorization_mode="vector_entry_point", sensor_noise=1.0)
+    assert not noisy.unwrapped.prewarm         # noise draws from np_random: no prediction
+
+
 def test_native_vector_env_equals_single_envs_on_the_mem_track_with_truncation():
     # the MEM track, the random env's id, a short time limit: truncations and autoresets
     ends = _compare_with_sync("HSBrakeRandom-v0", 2, 160, AutoresetMode.NEXT_STEP, max_episode_steps=50,
