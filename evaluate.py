@@ -44,6 +44,31 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """One-line errors naming the argument, before any episode runs."""
+    if args.episodes is not None and args.episodes < 1:
+        raise SystemExit(f"evaluate.py: --episodes {args.episodes}: must be at least 1")
+    if args.jobs is not None and args.jobs < 1:
+        raise SystemExit(f"evaluate.py: --jobs {args.jobs}: must be at least 1")
+    for v in args.initial_speed or []:
+        if not 0.0 < v <= 150.0:
+            raise SystemExit(f"evaluate.py: --initial-speed {v:g}: must be within (0, 150] m/s")
+    import gymnasium as gym
+
+    import brake_env  # noqa: F401
+
+    if args.env not in gym.registry:
+        raise SystemExit(f"evaluate.py: --env {args.env!r} unknown; HSBrake ids: "
+                         f"{', '.join(k for k in gym.registry if k.startswith('HSBrake'))}")
+    from agents.registry import make_agent
+
+    for name in dict.fromkeys(args.agents or STANDARD_AGENTS):
+        try:
+            make_agent(name)
+        except (ValueError, FileNotFoundError) as err:
+            raise SystemExit(f"evaluate.py: --agents {name}: {err}") from None
+
+
 def build_cases(args: argparse.Namespace) -> list[dict[str, Any]]:
     agents = args.agents or list(STANDARD_AGENTS)
     speeds = args.initial_speed or list(STANDARD_SPEEDS)
@@ -135,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     from agents.evaluation import evaluate_case, format_table, summarise
     from brake_env.studies.runner import run_cases
 
+    check_args(args)
     t0 = time.perf_counter()
     cases = build_cases(args)
     results = run_cases(evaluate_case, cases, args.jobs, not args.no_progress, "episodes")

@@ -80,6 +80,30 @@ def latest_checkpoint(folder: Path) -> tuple[Path, Path | None, int] | None:
     return last, (norm if norm.exists() else None), steps
 
 
+def plan_resume(out: Path, args: argparse.Namespace) -> tuple[Path, Path | None, int]:
+    """What --resume continues from: (model, normalisation, steps done). Checks everything before
+    anything is written, and never starts a new run in the folder.
+
+    A finished run (model.zip) continues from its final model, to a larger --timesteps; an
+    interrupted one from its latest checkpoint. The run's algorithm and env must be the ones asked for."""
+    cfg_path = out / "config.yml"
+    if not cfg_path.exists():
+        raise SystemExit(f"train.py: --resume: {out} is not a run folder (no config.yml)")
+    saved = yaml.safe_load(cfg_path.read_text())
+    for name, asked in (("algo", args.algo), ("env", args.env)):
+        if saved.get(name) != asked:
+            raise SystemExit(f"train.py: --resume: {out} was trained with --{name} {saved.get(name)}, not {asked}")
+    final = out / "model.zip"
+    if final.exists():
+        done = json.loads((out / "training.json").read_text())["timesteps"] if (out / "training.json").exists() else 0
+        norm = out / "vecnormalize.pkl"
+        return final, (norm if norm.exists() else None), int(done)
+    ckpt = latest_checkpoint(out)
+    if ckpt is None:
+        raise SystemExit(f"train.py: --resume: {out} has neither a checkpoint nor a model.zip to continue from")
+    return ckpt
+
+
 def set_initial_action(model, value: float) -> None:
     """Start the policy's mean action at ``value`` (the bias of its last layer), e.g. a moderate torque
     below the lock threshold instead of the middle of the range, which locks every wheel."""
@@ -129,19 +153,29 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
-    from agents.training import ProgressBar, make_training_env, policy_kwargs_from
+    from agents.training import ProgressBar, SaveNormalization, make_training_env, policy_kwargs_from
     from brake_env.studies.runner import warm_numba_cache
 
     out: Path = args.out
-    cfg = load_config(args.config, args.env, args.algo, args.set)
-    if out.exists() and any(out.iterdir()) and not args.resume:
-        raise SystemExit(f"{out} exists and is not empty: choose another --out or pass --resume")
-    out.mkdir(parents=True, exist_ok=True)
-    resume = latest_checkpoint(out) if args.resume else None
-    if args.resume and resume is None:
-        print(f"no checkpoint in {out}: starting a new run")
-    (out / "config.yml").write_text(yaml.safe_dump({"algo": args.algo, "env": args.env, "seed": args.seed,
-                                                     "timesteps": args.timesteps, "hyperparameters": cfg}))
+    if args.timesteps <= 0:
+        raise SystemExit(f"train.py: --timesteps {args.timesteps}: must be a positive number of env steps")
+    resume = plan_resume(out, args) if args.resume else None
+    if resume is not None and resume[2] >= args.timesteps:
+        print(f"{out} is already trained to {resume[2]} steps (--timesteps {args.timesteps}): nothing to do; "
+              f"pass a larger --timesteps to continue it")
+        return 0
+    if resume is not None:
+        saved = yaml.safe_load((out / "config.yml").read_text())
+        cfg = dict(saved["hyperparameters"])          # a resumed run keeps the configuration it was started with
+        if args.set:
+            raise SystemExit("train.py: --set with --resume: a resumed run keeps its config.yml; start a new run instead")
+    else:
+        cfg = load_config(args.config, args.env, args.algo, args.set)
+        if out.exists() and any(out.iterdir()):
+            raise SystemExit(f"train.py: --out {out} exists and is not empty: choose another --out or pass --resume")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.yml").write_text(yaml.safe_dump({"algo": args.algo, "env": args.env, "seed": args.seed,
+                                                         "timesteps": args.timesteps, "hyperparameters": cfg}))
     with (out / "command.txt").open("a") as fh:
         fh.write(" ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]) + "\n")
     (out / "commit.txt").write_text(git_commit() + "\n")
@@ -151,10 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     eval_freq = int(cfg.pop("eval_freq", 25000))
     n_eval = int(cfg.pop("n_eval_episodes", 2))
     ckpt_freq = int(cfg.pop("checkpoint_freq", 25000))
-    env = make_training_env(args.env, cfg, args.seed, training=True,
-                            normalize_path=resume[1] if resume else None)
-    eval_env = make_training_env(args.env, cfg, args.seed + 10_000, training=False, n_envs=1,
-                                 env_kwargs=cfg.get("eval_env_kwargs", {}))
+    try:
+        env = make_training_env(args.env, cfg, args.seed, training=True,
+                                normalize_path=resume[1] if resume else None)
+        eval_env = make_training_env(args.env, cfg, args.seed + 10_000, training=False, n_envs=1,
+                                     env_kwargs=cfg.get("eval_env_kwargs", {}))
+    except (ValueError, TypeError) as err:
+        raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     initial_action = cfg.pop("initial_action", None)
     pretrain_cfg = cfg.pop("pretrain", None)
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
@@ -179,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
                            save_vecnormalize=True),
         EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"), deterministic=True,
-                     verbose=0),
+                     verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.pkl")),
         ProgressBar(args.timesteps, disable=args.no_progress),
     ])
     t0 = time.perf_counter()

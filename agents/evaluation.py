@@ -31,7 +31,7 @@ class EpisodeResult:
     stopped: bool
     braking_distance_m: float | None
     braking_time_s: float | None
-    locked_time_s: list[float]
+    locked_duration_s: list[float]
     max_creep: float
     adhesion_utilisation: float
     daf_leading: float
@@ -44,7 +44,7 @@ class EpisodeResult:
 
     def row(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if k != "series"}
-        d["locked_time_total_s"] = float(sum(self.locked_time_s))
+        d["locked_duration_total_s"] = float(sum(self.locked_duration_s))
         return d
 
 
@@ -96,7 +96,7 @@ def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5) -> Episod
     return EpisodeResult(
         agent=getattr(agent, "name", type(agent).__name__), scenario=summary["scenario"], seed=seed,
         stopped=summary["stopped"], braking_distance_m=dist, braking_time_s=summary["braking_time_s"],
-        locked_time_s=summary["locked_duration_s"], max_creep=max_creep,
+        locked_duration_s=summary["locked_duration_s"], max_creep=max_creep,
         adhesion_utilisation=float(np.sum(used) / np.sum(avail)) if avail else math.nan,
         daf_leading=summary["daf"][0], daf_trailing=summary["daf"][3], limit_distance_m=limit,
         over_limit_pct=(100.0 * (dist / limit - 1.0)) if dist else None, episode_return=ret,
@@ -122,7 +122,7 @@ TABLE_COLUMNS = (
     ("agent", "agent", "{}"),
     ("distance m", "braking_distance_m", "{:.1f}"),
     ("time s", "braking_time_s", "{:.2f}"),
-    ("locked s (w1..w4)", "locked_time_s", "{}"),
+    ("locked s (w1..w4)", "locked_duration_s", "{}"),
     ("max creep", "max_creep", "{:.3f}"),
     ("adh. util.", "adhesion_utilisation", "{:.3f}"),
     ("DAF lead", "daf_leading", "{:.2f}"),
@@ -145,7 +145,7 @@ def summarise(results: list[EpisodeResult]) -> list[dict[str, Any]]:
         rows.append({
             "scenario": label, "agent": agent, "episodes": len(rs), "stopped": all(r.stopped for r in rs),
             "braking_distance_m": mean("braking_distance_m"), "braking_time_s": mean("braking_time_s"),
-            "locked_time_s": np.round(np.mean([r.locked_time_s for r in rs], axis=0), 2).tolist(),
+            "locked_duration_s": np.round(np.mean([r.locked_duration_s for r in rs], axis=0), 2).tolist(),
             "max_creep": float(np.max([r.max_creep for r in rs])),
             "adhesion_utilisation": mean("adhesion_utilisation"), "daf_leading": mean("daf_leading"),
             "daf_trailing": mean("daf_trailing"), "limit_distance_m": mean("limit_distance_m"),

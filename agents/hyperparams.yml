@@ -91,3 +91,47 @@ HSBrakeFast-v0:
     eval_freq: 25000
     n_eval_episodes: 2
     checkpoint_freq: 25000
+HSBrakeRandom-v0:
+  # the id's own distribution (50-90 m/s; dry, wet or a sudden change; random track profile):
+  # the HSBrake-v0 recipes without their env_kwargs
+  ppo:
+    features: creep
+    n_envs: 32
+    vec_env: batched
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
+    policy: MlpPolicy
+    n_steps: 64
+    batch_size: 256
+    n_epochs: 3
+    learning_rate: 3.0e-4
+    gamma: 0.995
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    max_grad_norm: 0.5
+    policy_kwargs: {net_arch: [128, 128], log_std_init: -1.5, activation_fn: tanh}
+    initial_action: -0.3
+    shaping: {deceleration_mps2: 2.5}
+    terminate_on_lock: 1.0
+    eval_freq: 20000
+    n_eval_episodes: 2
+    checkpoint_freq: 20000
+  sac:
+    features: creep
+    initial_action: -0.3
+    n_envs: 1
+    vec_env: batched
+    normalize: {norm_obs: true, norm_reward: false, gamma: 0.995}
+    policy: MlpPolicy
+    buffer_size: 200000
+    batch_size: 256
+    learning_starts: 5000
+    learning_rate: 3.0e-4
+    gamma: 0.995
+    tau: 0.005
+    train_freq: 1
+    gradient_steps: 1
+    policy_kwargs: {net_arch: [128, 128]}
+    eval_freq: 25000
+    n_eval_episodes: 2
+    checkpoint_freq: 25000

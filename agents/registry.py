@@ -35,8 +35,8 @@ def make_agent(name: str) -> Agent:
         agent.name = "ppo"
         return agent
     path = Path(name)
-    if path.exists():
+    if path.exists() or "/" in name or name.endswith(".zip"):
         from .rl import RLAgent
 
-        return RLAgent(path)
+        return RLAgent(path)          # a missing path raises FileNotFoundError naming it
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")

@@ -12,38 +12,72 @@ import yaml
 from .base import Agent
 from .features import creep_features
 
-__all__ = ["RLAgent"]
+__all__ = ["RLAgent", "load"]
+
+
+def _resolve(path: Path, which: str) -> tuple[Path, Path, Path | None]:
+    """(model .zip, run folder, normalisation .pkl or None) of a run folder or any model a run wrote:
+    RUN/model.zip (RUN/vecnormalize.pkl), RUN/checkpoints/model_N_steps.zip
+    (RUN/checkpoints/model_vecnormalize_N_steps.pkl), RUN/eval/best_model.zip (RUN/eval/best_vecnormalize.pkl)."""
+    if not path.exists():
+        raise FileNotFoundError(f"agent {str(path)!r}: no such run folder or model file")
+    model = path / f"{which}.zip" if path.is_dir() else path
+    if model.suffix != ".zip" or not model.exists():
+        raise FileNotFoundError(f"agent {str(path)!r}: no model at {model} (a run folder or a model .zip)")
+    run = model.parent
+    for candidate in (model.parent, model.parent.parent):
+        if (candidate / "config.yml").exists():
+            run = candidate
+            break
+    stem = model.stem
+    if stem.startswith("model_") and stem.endswith("_steps"):              # a checkpoint
+        norm = model.parent / f"model_vecnormalize_{stem[len('model_'):]}.pkl"
+    elif stem == "best_model":
+        norm = model.parent / "best_vecnormalize.pkl"
+    else:
+        norm = model.parent / "vecnormalize.pkl"
+    return model, run, (norm if norm.exists() else None)
+
+
+def load(path: str | Path, which: str = "model") -> "RLAgent":
+    """Any model a training run wrote, as an agent with ``predict()``: a run folder (its final
+    model), a checkpoint, or ``eval/best_model.zip``; with its run's feature transform and the
+    observation normalisation saved beside it (see :class:`RLAgent`)."""
+    return RLAgent(path, which)
 
 
 class RLAgent(Agent):
     """A saved PPO or SAC model with its observation normalisation and feature transform.
 
-    ``path``: a run folder (model.zip, vecnormalize.pkl, config.yml) or a model .zip beside them.
-    The observation goes through the same steps as in training: creep features (if configured),
-    then the saved VecNormalize statistics (frozen).
+    ``path``: a run folder (model.zip, vecnormalize.pkl, config.yml) or any model .zip the run wrote
+    (checkpoints/model_N_steps.zip, eval/best_model.zip): the run's config.yml is found beside it or
+    one folder up, and the normalisation saved with that model is used. The observation goes through
+    the same steps as in training: creep features (if configured), then the saved VecNormalize
+    statistics (frozen).
     """
 
     def __init__(self, path: str | Path, which: str = "model") -> None:
         from stable_baselines3 import PPO, SAC
 
-        p = Path(path)
-        folder = p if p.is_dir() else p.parent
-        model_path = p if p.suffix == ".zip" else folder / f"{which}.zip"
-        if not model_path.exists():
-            raise FileNotFoundError(f"no model at {model_path}")
+        model_path, folder, norm_path = _resolve(Path(path), which)
         cfg_path = folder / "config.yml"
         cfg = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else {}
+        hyper = cfg.get("hyperparameters") or {}
         self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
-        self.features = (cfg.get("hyperparameters") or {}).get("features")
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo' or 'sac'")
+        self.features = hyper.get("features")
         self.model = {"ppo": PPO, "sac": SAC}[self.algo].load(model_path, device="cpu")
-        norm_path = folder / "vecnormalize.pkl"
         self.obs_rms = None
-        if norm_path.exists():
+        if norm_path is not None:
             with norm_path.open("rb") as fh:
                 vn = pickle.load(fh)
             if getattr(vn, "norm_obs", False):
                 self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
-        self.name = f"{self.algo}:{folder.name}"
+        elif (hyper.get("normalize") or {}).get("norm_obs"):
+            raise FileNotFoundError(f"{model_path}: its run normalises observations, but no normalisation was saved "
+                                    f"with this model (looked for it beside it)")
+        self.name = f"{self.algo}:{folder.name}" + ("" if model_path.name == "model.zip" else f"/{model_path.stem}")
         self.env = None
 
     def bind(self, env: Any) -> "RLAgent":

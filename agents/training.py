@@ -7,7 +7,8 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "VEC_ENVS"]
+__all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
+           "VEC_ENVS"]
 
 import gymnasium as gym
 
@@ -101,6 +102,23 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
             norm["norm_reward"] = False
         venv = VecNormalize(venv, training=training, **norm)
     return venv
+
+
+class SaveNormalization(BaseCallback):
+    """Saves the training env's VecNormalize statistics beside a model the callback's parent saves
+    (EvalCallback's ``callback_on_new_best``), so that ``eval/best_model.zip`` loads with them
+    (``agents.rl.load``)."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = Path(path)
+
+    def _on_step(self) -> bool:
+        norm = self.model.get_vec_normalize_env()
+        if norm is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            norm.save(str(self.path))
+        return True
 
 
 class ProgressBar(BaseCallback):

@@ -48,6 +48,8 @@ def unbatch_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
     return out
 
 RAIL_CHOICES = ("dry", "wet", "change")
+# simulator options the env sets from its own arguments (a value in simulator_options would be overridden)
+ENV_OWNED_OPTIONS = ("actuator_time_constant_s", "actuator_rate_limit_nm_per_s", "creep_allowance", "control_interval_s")
 IRREGULARITY_CHOICES = ("sinusoid", "random", "smooth")
 SPEED_SCALE_MPS = 100.0
 DECELERATION_SCALE_MPS2 = 10.0
@@ -198,7 +200,10 @@ class HSBrakeEnv(gym.Env):
     ) -> None:
         self._speed_range = self._check_speed(initial_speed_mps)
         self._rail_spec = self._check_rail(rail)
-        lo, hi = (float(x) for x in wet_start_m)
+        try:
+            lo, hi = (float(x) for x in wet_start_m)
+        except (TypeError, ValueError):
+            raise ValueError(f"wet_start_m = {wet_start_m!r}: must be (low, high) in m with 0 <= low <= high") from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
             raise ValueError(f"wet_start_m = {wet_start_m!r}: must be (low, high) with 0 <= low <= high")
         self.wet_start_m = (lo, hi)
@@ -229,8 +234,13 @@ class HSBrakeEnv(gym.Env):
         self.max_torque_nm = float(max_torque_nm)
         self.sensor_noise = float(sensor_noise)
         self.observe_train_speed = bool(observe_train_speed)
-        if not isinstance(terminate_on_lock, (bool, np.bool_)):
-            raise ValueError(f"terminate_on_lock = {terminate_on_lock!r}: must be True or False")
+        for name, value in (("terminate_on_lock", terminate_on_lock), ("observe_train_speed", observe_train_speed)):
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{name} = {value!r}: must be True or False")
+        owned = sorted(set(simulator_options or {}) & set(ENV_OWNED_OPTIONS))
+        if owned:
+            raise ValueError(f"simulator_options has {owned}: these are arguments of the env itself; pass them "
+                             f"as gymnasium.make(..., {owned[0]}=...)")
         self.weights = {"distance": float(distance_weight), "lock": float(lock_weight),
                         "creep": float(creep_weight), "torque_rate": float(torque_rate_weight)}
         self.shaping_deceleration_mps2 = float(shaping_deceleration_mps2)
@@ -278,6 +288,10 @@ class HSBrakeEnv(gym.Env):
         self._noise_std = self.sensor_noise * noise
         self._obs_buffer = np.empty(k)
         self._steps_per_control = self._sim.scenario.numerics.steps(self.control_interval_s)
+        dt = self._sim.scenario.numerics.time_step_s
+        if abs(self._steps_per_control * dt - self.control_interval_s) > 1e-9 * self.control_interval_s:
+            raise ValueError(f"control_interval_s = {control_interval_s!r} is not a whole number of time steps "
+                             f"(time_step_s = {dt!r}): use a multiple such as {max(1, self._steps_per_control) * dt:g}")
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self._last_command = np.zeros(4)
@@ -301,9 +315,14 @@ class HSBrakeEnv(gym.Env):
         """An object of one of ``objects`` as it is, else a tuple of names from ``allowed``."""
         if isinstance(value, objects):
             return value
-        choices = (value,) if isinstance(value, str) else tuple(value)
-        if not choices or any(c not in allowed for c in choices):
-            kinds = " or ".join(o.__name__ for o in objects)
+        kinds = " or ".join(o.__name__ for o in objects)
+        if isinstance(value, str):
+            choices = (value,)
+        elif isinstance(value, (list, tuple)):
+            choices = tuple(value)
+        else:
+            raise ValueError(f"{name} = {value!r}: must be one of {allowed}, a sequence of them, or a {kinds}")
+        if not choices or any(not isinstance(c, str) or c not in allowed for c in choices):
             raise ValueError(f"{name} = {value!r}: must be one of {allowed}, a sequence of them, or a {kinds}")
         return choices
 
@@ -412,10 +431,13 @@ class HSBrakeEnv(gym.Env):
 
         Also takes a batch ``(B, 4)`` (the vector env), with the same arithmetic row by row.
         """
-        a = np.array(action, dtype=np.float64)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"action has dtype {raw.dtype}: must be real numbers in [-1, 1] (wheels 1..4)")
+        a = np.array(raw, dtype=np.float64)
         if a.shape[-1:] != (4,) or a.ndim > 2:
             raise ValueError(f"action has shape {a.shape}: must be (4,) (wheels 1..4)")
-        if not math.isfinite(a.sum()):      # any NaN or inf makes the sum non-finite
+        if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a.reshape(-1, 4)).all(axis=1))
             row = a.reshape(-1, 4)[bad[0]]
             where = f"[{bad[0]}]" if a.ndim == 2 else ""

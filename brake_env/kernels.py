@@ -1,6 +1,6 @@
 """Numba kernels: plain float64 arrays and scalars, in place, no allocation in time loops.
 
-Symbols follow ``shared/MODEL.md``; equation numbers in comments. Index constants come from
+Symbols follow docs/physics.md; equation numbers in comments. Index constants come from
 :mod:`brake_env.layout` (the one owner of the state layout). Banded matrices are stored as
 ``band[i, HALF + j - i] = A[i, j]`` for ``|i - j| <= HALF`` (Hermite beam elements: HALF = 3).
 """
@@ -132,7 +132,7 @@ def dense_solve(a, b, n):
 
 @njit(cache=True)
 def hertz_force(kh, y):
-    """Hertz normal force Fc = KH y^1.5 for y >= 0, else 0 (loss of contact). (MODEL 4)"""
+    """Hertz normal force Fc = KH y^1.5 for y >= 0, else 0 (loss of contact). (docs/physics.md section 3)"""
     if y <= 0.0:
         return 0.0
     return kh * y * math.sqrt(y)
@@ -293,7 +293,7 @@ def newmark_oscillator(m, c, k, u0, v0, dt, n_steps, gamma, beta):
 
 @njit(cache=True)
 def combine_track_matrices(c0, c1, k0, k1, k2, k3, v, a, cband, kband):
-    """C(v) = C0 + v C1; K(v, a) = K0 + v K1 + v^2 K2 + a K3 (MODEL 5, element matrices)."""
+    """C(v) = C0 + v C1; K(v, a) = K0 + v K1 + v^2 K2 + a K3 (docs/physics.md section 5, element matrices)."""
     n = c0.shape[0]
     for i in range(n):
         for j in range(BANDW):
@@ -396,7 +396,7 @@ def solve_hertz(ystar, dmat, kh, fc, tol, maxit, jac, rhs):
 
 @njit(cache=True)
 def _cg_at_load(q, par):
-    """G pi a b c11 / 4 at load q: the ellipse semi-axes scale as q^(1/3) (MODEL 4)."""
+    """G pi a b c11 / 4 at load q: the ellipse semi-axes scale as q^(1/3) (docs/physics.md section 3)."""
     if q <= 0.0:
         return 0.0
     return par[P_CG0] * (q / par[P_Q0]) ** (2.0 / 3.0)
@@ -406,7 +406,7 @@ def _cg_at_load(q, par):
 def solve_longitudinal(sc, wh, lw, par, rail_starts, rail_table, r_wheel, v_old, omega_old, s_new):
     """Backward-Euler step of eqs (11)-(15) for (v, w_1..4), given the new contact loads.
 
-    Friction brake (MODEL 6): the torque opposes rotation and can hold a wheel at rest, so the
+    Friction brake (docs/physics.md section 4): the torque opposes rotation and can hold a wheel at rest, so the
     wheel speed is constrained to w >= 0; a wheel whose backward-Euler speed would be negative
     locks (w = 0) and stays locked while Jw w_old / dt + Rw f(w = 0) <= Tb. Newton on (v, w) has
     an arrowhead Jacobian, solved by eliminating the wheel speeds. ``P_LONG_IT = 1`` is the
@@ -495,7 +495,7 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
                     mband, c0, c1, k0, k1, k2, k3, cband, kband, lu, wheel_dofs, gcols, gmat,
                     par, rail_starts, rail_table, profile, spacing, r_wheel,
                     work_t, rhs_t, ustar, work_u, lw):
-    """Advance the coupled train-track system by up to n_steps Newmark steps (MODEL 3-6).
+    """Advance the coupled train-track system by up to n_steps Newmark steps (docs/physics.md sections 2-6).
 
     State in place: sc (scalars), wh (per-wheel rows), train (zt, zdt, zddt), track (u, ud, udd).
     Per step: the track's history solve (one banded back-substitution), the train's, then the

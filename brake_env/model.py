@@ -33,7 +33,7 @@ KALKER_C11 = np.array([
 def kalker_c11(g: float, nu: float) -> float:
     """c11 for semi-axis ratio g = b/a (0.1..1) and Poisson's ratio nu (0..0.5).
 
-    Linear in g, and in nu through 1/c11 (the usual practice, MODEL.md appendix).
+    Linear in g, and in nu through 1/c11 (the usual practice, docs/physics.md section 13).
     """
     if not 0.1 <= g <= 1.0:
         raise ValueError(f"contact ellipse ratio b/a = {g!r} is outside Kalker's table range [0.1, 1]")
@@ -44,7 +44,7 @@ def kalker_c11(g: float, nu: float) -> float:
 
 
 def hertz_constant(contact: ContactParams, wheel_radius: float) -> float:
-    """KH = 2 E (Rw Rr)^(1/4) / (3 (1 - nu^2))  (N/m^1.5), MODEL.md section 4."""
+    """KH = 2 E (Rw Rr)^(1/4) / (3 (1 - nu^2))  (N/m^1.5), docs/physics.md section 3."""
     e, nu = contact.youngs_modulus, contact.poisson_ratio
     return 2.0 * e * (wheel_radius * contact.railhead_radius) ** 0.25 / (3.0 * (1.0 - nu**2))
 
@@ -77,7 +77,7 @@ def _ellipse_eccentricity(ratio_b_over_a_curv: float) -> float:
 
 
 def contact_ellipse(load_n: float, contact: ContactParams, wheel_radius: float) -> ContactEllipse:
-    """Hertz contact ellipse for wheel radius Rw and railhead radius Rr (MODEL.md appendix)."""
+    """Hertz contact ellipse for wheel radius Rw and railhead radius Rr (docs/physics.md section 13)."""
     if not (math.isfinite(load_n) and load_n > 0):
         raise ValueError(f"load_n = {load_n!r} is outside the allowed range (0, inf)")
     curv_a = 1.0 / (2.0 * wheel_radius)
@@ -162,7 +162,7 @@ def train_forcing(train: TrainParams, a: float, fr: float, f: np.ndarray, fc: np
 
 
 def hermite_element_integrals(length: float) -> dict[str, np.ndarray]:
-    """A1..A6 of MODEL.md section 5 for a Hermite cubic element of the given length.
+    """A1..A6 of docs/physics.md section 5 for a Hermite cubic element of the given length.
 
     A1 = int N''^T N'', A2 = int N''^T N''', A3 = int N'^T N'', A4 = int N'^T N',
     A5 = int N^T N', A6 = int N^T N (row index: test function). Exact (Gauss, 6 points).
@@ -315,7 +315,7 @@ def band_to_dense(band: np.ndarray) -> np.ndarray:
 
 
 def assemble_track_matrices(track: TrackParams, mesh: BeamMesh) -> TrackMatrices:
-    """Assemble the MEM element matrices of MODEL.md section 5 into banded parts.
+    """Assemble the MEM element matrices of docs/physics.md section 5 into banded parts.
 
     Me = m A6; Ce = phi EI A1 + lam A4 - 2 m v A5 + alpha A6;
     Ke = EI A1 - v phi EI A2 - v lam A3 - (m v^2 - ksm) A4 - (m a + alpha v) A5 + k A6.

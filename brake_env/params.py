@@ -1,6 +1,6 @@
 """Parameters of the braking model: frozen, keyword-only dataclasses in SI units.
 
-Every value of ``shared/MODEL.md`` section 7 is a default here; the values the paper does not give
+Every value of docs/physics.md section 12 is a default here; the values the paper does not give
 (Winkler stiffness, irregularity wavelength, heights h1..h3, Kalker's c11) are documented defaults,
 calibrated once (see ``docs/physics.md``). Each ``__post_init__`` validates and raises
 ``ValueError`` naming the field, its value and the allowed range.
@@ -59,7 +59,7 @@ def _positive(obj: Any, *names: str) -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class TrainParams:
-    """Half train, MODEL.md section 7 (symbols as in the paper; SI units).
+    """Half train, docs/physics.md section 12 (symbols as in the paper; SI units).
 
     Masses in kg, inertias in kg m^2, stiffnesses in N/m, dampings in N s/m, lengths in m.
     Davis resistance ``Fr = M (c0 + cv v + ca v^2)`` with c0 in N/kg, cv in N s/(m kg),
@@ -121,7 +121,7 @@ class TrainParams:
 
 @dataclass(frozen=True, kw_only=True)
 class TrackParams:
-    """Rail (UIC 60) on a damped two-parameter foundation, MODEL.md sections 5 and 7.
+    """Rail (UIC 60) on a damped two-parameter foundation, docs/physics.md sections 5 and 12.
 
     ``bending_stiffness`` EI (N m^2), ``rail_mass`` m (kg/m), ``shear_stiffness`` ksm (N),
     ``winkler_stiffness`` k (N/m^2), ``damping_ratio`` xi at w1 = sqrt(k/m) and
@@ -168,7 +168,7 @@ class ContactParams:
 
     ``kalker_c11``: Kalker's linear creep coefficient; the default 4.9 is the calibrated value
     (docs/physics.md), ``None`` takes it from Kalker's table for the ellipse's b/a and nu
-    (MODEL.md appendix; 4.62 here).
+    (docs/physics.md section 13; 4.62 here).
     """
 
     youngs_modulus: float = 2.1e11
@@ -189,7 +189,7 @@ class ContactParams:
 
 @dataclass(frozen=True, kw_only=True)
 class AdhesionParams:
-    """Polach's adhesion parameters (Wear 258 (2005) 992), MODEL.md section 4.
+    """Polach's adhesion parameters (Wear 258 (2005) 992), docs/physics.md section 3.
 
     kA, kS: reduction factors of the creep stiffness in the adhesion and slip areas;
     mu0: maximum friction coefficient; A: ratio of friction at infinite slip velocity to mu0;
@@ -433,7 +433,7 @@ class NumericsParams:
     fem_end_length_m: float = 25.0
 
     def __post_init__(self) -> None:
-        _check_range(self, "time_step_s", 1e-6, 5e-3)
+        _check_range(self, "time_step_s", 1e-6, 2e-3)   # measured: docs/physics.md, "Time step"
         _check_range(self, "fine_element_m", 0.01, 2.0)
         _check_range(self, "coarse_element_m", 0.01, 10.0)
         _check_range(self, "mesh_length_m", 10.0, 2000.0)
@@ -451,6 +451,12 @@ class NumericsParams:
         _check_range(self, "creep_allowance", 0.0, 1.0)
         _check_range(self, "fem_length_m", 50.0, 1e5)
         _check_range(self, "fem_end_length_m", 0.0, 1e3)
+        for name in ("output_interval_s", "control_interval_s"):
+            value = getattr(self, name)
+            k = round(value / self.time_step_s)
+            if abs(k * self.time_step_s - value) > 1e-9 * value:
+                raise ValueError(f"NumericsParams.{name} = {value!r} is not a whole number of time steps "
+                                 f"(time_step_s = {self.time_step_s!r}): use a multiple such as {max(k, 1) * self.time_step_s:g}")
         if self.fine_zone_half_length_m * 2 >= self.mesh_length_m:
             raise ValueError(
                 f"NumericsParams.fine_zone_half_length_m = {self.fine_zone_half_length_m!r} must be below "

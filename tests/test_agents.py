@@ -44,7 +44,7 @@ def test_optimal_constant_torque_locks_no_wheel_and_the_next_torque_up_does():
     assert optimal_constant_torque(scenario, tolerance_nm=10.0) == t_opt
     agent = OptimalConstantTorque()
     r = run_episode(env, agent, seed=0)
-    assert agent.torque_nm == t_opt and max(r.locked_time_s) == 0.0
+    assert agent.torque_nm == t_opt and max(r.locked_duration_s) == 0.0
 
 
 def test_batched_lock_flags_agree_with_full_braking_runs():
@@ -62,7 +62,7 @@ def test_slip_pi_brakes_closer_to_the_limit_than_the_optimal_constant():
     env = gym.make("HSBrakeFast-v0")
     pi = run_episode(env, SlipPI(), seed=0)
     opt = run_episode(env, OptimalConstantTorque(), seed=0)
-    assert max(pi.locked_time_s) == 0.0
+    assert max(pi.locked_duration_s) == 0.0
     assert pi.braking_distance_m < 0.9 * opt.braking_distance_m
     assert pi.limit_distance_m < pi.braking_distance_m
     assert 0.9 < pi.adhesion_utilisation <= 1.0 and opt.adhesion_utilisation < pi.adhesion_utilisation
@@ -133,10 +133,56 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
     a1, _ = RLAgent(out).bind(env).predict(obs)
     a2, _ = RLAgent(out).bind(env).predict(obs)
     assert a1.shape == (4,) and np.array_equal(a1, a2)
-    out2, stdout2 = _train(tmp_path, "ppo", 1024, "--resume", "--set", "n_steps=64", "--set", "batch_size=64",
-                           "--set", "checkpoint_freq=256", "--set", "eval_freq=256", "--set", "n_envs=2")
-    assert "resuming from model_512_steps.zip" in stdout2
+    # every model the run wrote loads through one function, with its features and normalisation
+    from agents.rl import load
+
+    ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
+    for model in (out, ckpt, out / "eval" / "best_model.zip"):
+        agent = load(model).bind(env)
+        action, _ = agent.predict(obs)
+        assert action.shape == (4,) and np.all(np.isfinite(action)), model
+        assert np.array_equal(load(model).bind(env).predict(obs)[0], action)
+    # a finished run resumes from its final model to a larger --timesteps, with its own config
+    out2, stdout2 = _train(tmp_path, "ppo", 1024, "--resume")
+    assert "resuming from model.zip at 512 steps" in stdout2
     assert json.loads((out / "training.json").read_text())["timesteps"] >= 1024
+    # ... and as finished to the same --timesteps, writing nothing
+    before = (out / "model.zip").stat().st_mtime_ns
+    _, stdout3 = _train(tmp_path, "ppo", 1024, "--resume")
+    assert "already trained" in stdout3 and (out / "model.zip").stat().st_mtime_ns == before
+
+
+def _train_fails(tmp_path, args):
+    res = subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode != 0
+    return res.stderr.strip().splitlines()[-1]
+
+
+def test_train_refuses_bad_arguments_and_never_destroys_a_run(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yml").write_text("algo: ppo\nenv: HSBrakeFast-v0\nseed: 0\ntimesteps: 100\nhyperparameters: {}\n")
+    base = ["--env", "HSBrakeFast-v0", "--out", str(run)]
+    assert "--algo ppo, not sac" in _train_fails(tmp_path, ["--algo", "sac", "--timesteps", "100", "--resume", *base])
+    assert "--env HSBrakeFast-v0, not HSBrake-v0" in _train_fails(
+        tmp_path, ["--algo", "ppo", "--timesteps", "100", "--resume", "--env", "HSBrake-v0", "--out", str(run)])
+    assert "neither a checkpoint nor a model.zip" in _train_fails(
+        tmp_path, ["--algo", "ppo", "--timesteps", "100", "--resume", *base])
+    assert "--timesteps 0" in _train_fails(tmp_path, ["--algo", "ppo", "--timesteps", "0", *base])
+    assert "not empty" in _train_fails(tmp_path, ["--algo", "ppo", "--timesteps", "100", *base])
+    assert "n_envs = 0" in _train_fails(tmp_path, ["--algo", "ppo", "--timesteps", "100", "--env", "HSBrakeFast-v0",
+                                                   "--out", str(tmp_path / "new"), "--set", "n_envs=0"])
+    assert sorted(p.name for p in run.iterdir()) == ["config.yml"]          # nothing written
+
+
+def test_evaluate_refuses_bad_arguments_in_one_line(tmp_path):
+    for args, expected in ((["--episodes", "0"], "--episodes 0"),
+                           (["--agents", str(tmp_path / "no-such-run")], "no such run folder"),
+                           (["--agents", "nonsense"], "--agents nonsense"),
+                           (["--env", "Nope-v0"], "--env 'Nope-v0' unknown")):
+        res = subprocess.run([sys.executable, "evaluate.py", *args, "--out", str(tmp_path)], cwd=ROOT,
+                             capture_output=True, text=True, timeout=300)
+        assert res.returncode != 0 and expected in res.stderr and len(res.stderr.strip().splitlines()) == 1, args
 
 
 def test_sac_training_end_to_end(tmp_path):
@@ -217,5 +263,5 @@ def test_the_shipped_policy_loads_and_brakes_without_locking():
     env = gym.make("HSBrakeFast-v0")
     r = run_episode(env, make_agent("ppo"), seed=0)
     opt = run_episode(env, OptimalConstantTorque(), seed=0)
-    assert r.stopped and max(r.locked_time_s) == 0.0
+    assert r.stopped and max(r.locked_duration_s) == 0.0
     assert r.braking_distance_m < 0.9 * opt.braking_distance_m

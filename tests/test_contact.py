@@ -1,4 +1,4 @@
-"""Contact: Hertz constant and ellipse, Kalker's c11, Polach's adhesion law (MODEL 4, 9, appendix)."""
+"""Contact: Hertz constant and ellipse, Kalker's c11, Polach's adhesion law (docs/physics.md sections 3, 10, 13)."""
 
 import math
 

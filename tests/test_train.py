@@ -10,7 +10,7 @@ from brake_env.model import train_forcing, train_matrices
 
 
 def lhs_by_hand(tr, z, zd):
-    """Spring and damper terms of eqs (1)-(10), transcribed from MODEL.md section 3.
+    """Spring and damper terms of eqs (1)-(10), transcribed from docs/physics.md section 2.
 
     Rows in the layout's order: uc, thc, ubf, thbf, ubr, thbr, uw1..uw4 = eqs 1, 2, 3, 5, 4, 6, 7-10.
     """

@@ -3,7 +3,7 @@
 A grid search over the torque rows whose locking is sensitive to them (10 to 13.5 kN m). The
 objective is that of the acceptance test: first the number of wheels whose lock / no-lock state
 differs from the paper's, then the largest lock-time error. c11 stays within 4.6-4.9 (the range
-Kalker's table gives for plausible ellipse ratios, MODEL.md section 7). The chosen values are the
+Kalker's table gives for plausible ellipse ratios, docs/physics.md section 12). The chosen values are the
 package defaults (``TrainParams``, ``ContactParams``); ``docs/physics.md`` records the run.
 """
 

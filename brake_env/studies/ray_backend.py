@@ -16,10 +16,15 @@ def run_on_ray(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], address:
         raise SystemExit("--ray needs Ray: pip install 'hsbrake[ray]' (or pip install ray)") from None
     started = False
     if not ray.is_initialized():
-        if address == "local":
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
-        else:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        try:
+            if address == "local":
+                ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+            else:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        except Exception as err:        # ConnectionError, AuthenticationError, ...: one line, naming the argument
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise SystemExit(f"--ray {address}: cannot connect to a Ray cluster there ({type(err).__name__}: "
+                             f"{first})") from None
         started = True
     try:
         remote = ray.remote(lambda kwargs: fn(**kwargs))

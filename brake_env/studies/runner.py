@@ -29,6 +29,21 @@ def warm_numba_cache() -> None:
     simulate_braking(1e3, 70.0, "dry", "mem", max_duration_s=0.002, run_in_s=0.0)
 
 
+def _init_worker() -> None:
+    """One thread per worker process: the pool already uses every core, and torch's and numba's
+    default of all cores in each of N workers oversubscribes the machine (about 9x slower for RL
+    agents on 2 cores)."""
+    import sys
+
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["MKL_NUM_THREADS"] = "1"
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+    from ..kernels import set_threads
+
+    set_threads(1)
+
+
 def _call(payload: tuple[Callable[..., Any], dict[str, Any]]) -> Any:
     fn, kwargs = payload
     return fn(**kwargs)
@@ -93,7 +108,7 @@ def run_cases(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], jobs: int
                 store(i, fn(**cases[i]))
             return out
         warm_numba_cache()
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo))) as ex:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_init_worker) as ex:
             for i, r in zip(todo, ex.map(_call, [(fn, cases[i]) for i in todo])):
                 store(i, r)
         return out
