@@ -5,7 +5,8 @@
 
 Agents: constant:TORQUE_NM, optimal-constant (largest constant torque with no lock, for the episode's
 scenario), optimal-constant-dry (the dry-rail optimum applied whatever the rail), wsp (wheel-slide
-protection), slip-pi (creep PI control), ppo (the shipped policy), or a run folder / model .zip.
+protection), slip-pi (creep PI control), creep-oracle (the slip controller at the best constant creep
+target for the scenario), ppo (the shipped policy), or a run folder / model .zip.
 Scenarios: every combination of --initial-speed and --rail; "change" is dry rail turning wet at a
 random point 30-300 m ahead (one draw per episode seed). The same seeds serve every agent.
 """
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent
-STANDARD_AGENTS = ("ppo", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi")
+STANDARD_AGENTS = ("ppo", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle")
 STANDARD_SPEEDS = (50.0, 70.0, 90.0)
 STANDARD_RAILS = ("dry", "wet", "change")
 

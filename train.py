@@ -47,7 +47,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def load_config(path: Path, env_id: str, algo: str, overrides: list[str]) -> dict[str, Any]:
+    """The hyperparameters of env_id and algo in a table keyed by env id (agents/hyperparams.yml),
+    or those of a run's own config.yml (to retrain a run, e.g. a shipped policy, as it was made)."""
+    if not path.exists():
+        raise SystemExit(f"train.py: --config {path}: no such file")
     table = yaml.safe_load(path.read_text())
+    if isinstance(table, dict) and "hyperparameters" in table:
+        if table.get("algo") != algo or table.get("env") != env_id:
+            raise SystemExit(f"train.py: --config {path} is a run of --algo {table.get('algo')} --env {table.get('env')}")
+        table = {env_id: {algo: table["hyperparameters"]}}
     if env_id not in table:
         raise SystemExit(f"{path}: no hyperparameters for env {env_id!r}; known: {', '.join(table)}")
     if algo not in table[env_id]:

@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from .base import Agent
-from .rule_based import ConstantTorque, OptimalConstantTorque, SlipPI, WheelSlideProtection
+from .rule_based import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
 
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "ppo-hsbrake"
-NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "ppo (the shipped policy)",
+NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle",
+         "ppo (the shipped policy)",
          "PATH (a run folder or model .zip)")
 
 
@@ -28,6 +29,8 @@ def make_agent(name: str) -> Agent:
         return WheelSlideProtection()
     if name == "slip-pi":
         return SlipPI()
+    if name == "creep-oracle":
+        return CreepOracle()
     if name in ("ppo", "shipped"):
         from .rl import RLAgent
 

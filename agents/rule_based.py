@@ -15,8 +15,8 @@ from brake_env.layout import W_LOCKED_TIME
 
 from .base import Controller
 
-__all__ = ["ConstantTorque", "OptimalConstantTorque", "WheelSlideProtection", "SlipPI", "optimal_constant_torque",
-           "lock_flags"]
+__all__ = ["ConstantTorque", "OptimalConstantTorque", "WheelSlideProtection", "SlipPI", "CreepOracle",
+           "optimal_constant_torque", "lock_flags", "best_creep_target", "creep_target_distances"]
 
 
 class ConstantTorque(Controller):
@@ -245,7 +245,7 @@ class SlipPI(Controller):
             v = m["v_ref"]
         v_eff = max(v, 1.0)
         creep = (v - speed) / v_eff
-        err = self.target - creep
+        err = m.get("target", self.target) - creep
         schedule = v_eff / 70.0
         if m["integral"] is None:
             m["integral"] = np.full(4, 8e3)     # start from a moderate torque
@@ -256,3 +256,116 @@ class SlipPI(Controller):
         grow = ~(sat_hi | sat_lo)
         m["integral"] = np.where(grow, m["integral"] + self.ki * schedule * err * self.dt, m["integral"])
         return np.clip(torque, 0.0, self.max_torque_nm)
+
+
+# ---------------------------------------------------------------- the creep oracle
+
+
+def _episode_env_kwargs(env) -> dict:
+    """Keywords that rebuild ``env``'s current episode exactly (scenario objects, settings)."""
+    from brake_env.env import ENV_OWNED_OPTIONS
+
+    u = env.unwrapped if hasattr(env, "unwrapped") else env
+    sc = u.simulator.scenario
+    options = {k: v for k, v in u._sim_options.items() if k not in ENV_OWNED_OPTIONS}
+    return dict(initial_speed_mps=sc.initial_speed_mps, rail=sc.rail, irregularity=sc.irregularity,
+                track=sc.track_model, control_interval_s=u.control_interval_s, max_torque_nm=u.max_torque_nm,
+                actuator_time_constant_s=sc.actuator.actuator_time_constant_s,
+                actuator_rate_limit_nm_per_s=sc.actuator.actuator_rate_limit_nm_per_s,
+                creep_allowance=sc.numerics.creep_allowance, observe_train_speed=u.observe_train_speed,
+                simulator_options=options)
+
+
+def creep_target_distances(env_kwargs: dict, targets, max_steps: int = 60000) -> tuple[np.ndarray, np.ndarray]:
+    """Braking distance (m, inf if not stopped) and total wheel-seconds locked of the slip controller
+    at each constant creep target, all targets run side by side in one batched vector env."""
+    from brake_env.vector import HSBrakeVectorEnv
+
+    targets = np.asarray(targets, dtype=np.float64)
+    n = targets.shape[0]
+    venv = HSBrakeVectorEnv(num_envs=n, prewarm=False, **env_kwargs)
+    env0 = venv.envs[0]
+    pi = SlipPI().bind(env0)
+    memory = [dict(pi.initial_memory(), target=float(t)) for t in targets]
+    obs, _ = venv.reset(seed=0)
+    distance = np.full(n, np.inf)
+    locked = np.zeros(n)
+    done = np.zeros(n, dtype=np.bool_)
+    for _ in range(max_steps):
+        decoded = env0.decode_observation(obs)
+        actions = np.zeros((n, 4), dtype=np.float32)
+        for i in np.flatnonzero(~done):
+            q = {k: v[i] for k, v in decoded.items()}
+            actions[i] = env0.torque_to_action(pi.torques(q, memory[i]))
+        obs, _, term, trunc, info = venv.step(actions)
+        for i in np.flatnonzero((term | trunc) & ~done):
+            summary = venv.envs[i].braking_summary()
+            if summary["stopped"]:
+                distance[i] = summary["braking_distance_m"]
+            locked[i] = float(np.sum(summary["locked_duration_s"]))
+            done[i] = True
+        if done.all():
+            break
+    venv.close()
+    return distance, locked
+
+
+def best_creep_target(env, lo: float = 0.004, hi: float = 0.12, points: int = 8, rounds: int = 3,
+                      use_cache: bool = True) -> float:
+    """The constant creep target (all wheels) at which the slip controller stops shortest with no
+    wheel locked, for ``env``'s current episode: a grid of ``points`` log-spaced targets, refined
+    ``rounds - 1`` times around the best, each grid one batched run. Cached like the optimal torque."""
+    kwargs = _episode_env_kwargs(env)
+    u = env.unwrapped if hasattr(env, "unwrapped") else env
+    key = (f"creep:{scenario_key(u.simulator.scenario)}:{u.control_interval_s:g}:{u.max_torque_nm:g}:"
+           f"{u.observe_train_speed}:{lo:g}:{hi:g}:{points}:{rounds}")
+    path = _cache_dir() / "creep_oracle.json"
+    cache: dict[str, float] = {}
+    if use_cache and path.exists():
+        try:
+            cache = json.loads(path.read_text())
+        except (OSError, ValueError):
+            cache = {}
+        if key in cache:
+            return float(cache[key])
+    grid = np.geomspace(lo, hi, points)
+    best_t, best_d = None, np.inf
+    for _ in range(rounds):
+        dist, locked = creep_target_distances(kwargs, grid)
+        score = np.where(locked > 0.0, np.inf, dist)
+        k = int(np.argmin(score))
+        if score[k] < best_d:
+            best_t, best_d = float(grid[k]), float(score[k])
+        if not np.isfinite(score[k]):
+            break
+        ratio = grid[1] / grid[0]
+        grid = np.geomspace(grid[k] / ratio, grid[k] * ratio, points)
+    if best_t is None:
+        best_t = float(lo)                                  # every target locked: the gentlest one
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cache[key] = best_t
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(cache, indent=0))
+        tmp.replace(path)
+    return best_t
+
+
+class CreepOracle(SlipPI):
+    """The slip controller at the best constant creep target for the episode's scenario (it knows
+    the rail): :func:`best_creep_target`, searched on the simulator and cached. One target for all
+    four wheels (docs/agents.md)."""
+
+    name = "creep-oracle"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.target = None
+
+    def on_reset(self, env, info) -> None:
+        self.target = best_creep_target(env)
+
+    def torques(self, q, m):
+        if self.target is None:
+            self.on_reset(self.env, {})
+        return super().torques(q, m)

@@ -14,7 +14,7 @@ from .simulator import (
     BrakingResult, SimulationDivergedError, SimulationError, Simulator, simulate_braking, validate_torques,
 )
 
-__version__ = "0.1.1"
+__version__ = "0.2.0"
 
 __all__ = [
     "AdhesionParams", "BrakingResult", "MovingLoadResult", "simulate_moving_loads", "ContactParams", "DRY", "Irregularity", "NumericsParams",
@@ -42,3 +42,5 @@ def _register() -> None:
 
 
 _register()
+
+from . import batch, env, vector  # noqa: E402,F401  (brake_env.env.HSBrakeEnv etc. after `import brake_env`)

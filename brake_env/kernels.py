@@ -17,11 +17,11 @@ from .layout import (
     HALF, BANDW,
     TV_UC, TV_THC, TV_UBF, TV_UBR, TV_THBF, TV_THBR, TV_W0, N_TRAIN_VERTICAL,
     S_T, S_S, S_V, S_A, S_FR, S_VREF, S_STOP_T, S_STOP_S, S_CUT_PASSED, S_STEPS,
-    W_OMEGA, W_FC, W_F, W_CREEP, W_TB, W_PEAK_FC, W_LOCKED_TIME, W_LOCK_ONSET, W_LOCK_AT_CUT,
+    W_OMEGA, W_FC, W_F, W_CREEP, W_TB, W_PEAK_FC, W_LOCKED_TIME, W_LOCK_ONSET, W_SLIDE_ONSET,
     W_LOCKED, W_YR, W_UW, W_SLIP, W_TCMD, W_CREEP_EXCESS,
     P_DT, P_GAMMA, P_BETA, P_KH, P_RW, P_JW, P_M, P_C0, P_CV, P_CA, P_G,
     P_MC, P_MB, P_MW, P_H1, P_H2, P_H3, P_CG0, P_Q0, P_VREG, P_VSTOP, P_VCUT, P_TOL,
-    P_MAXIT, P_VTOL, P_TRACK, P_FC_LIMIT, P_LONG_IT, P_REFACTOR, P_VMAX, P_HOLD, P_LAG, P_RATE, P_CREEP_ALLOW,
+    P_MAXIT, P_VTOL, P_TRACK, P_FC_LIMIT, P_LONG_IT, P_REFACTOR, P_VMAX, P_HOLD, P_LAG, P_RATE, P_CREEP_ALLOW, P_SLIDE_MIN,
     LW_OMEGA, LW_F, LW_DFDV, LW_DFDO, LW_CG, LW_R, LW_J, LW_LOCKED,
     ST_OK, ST_STOPPED, ST_DIVERGED, ST_NO_CONVERGENCE,
 )
@@ -607,12 +607,14 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
                     wh[W_LOCK_ONSET, i] = sc[S_T]
                 wh[W_LOCKED_TIME, i] += dt
                 wh[W_LOCKED, i] = 1.0
+                # sliding: the first lock that lasts sliding_min_duration_s with the train above the cut-off
+                if (wh[W_SLIDE_ONSET, i] < 0.0 and v_new > par[P_VCUT]
+                        and sc[S_T] - wh[W_LOCK_ONSET, i] + dt >= par[P_SLIDE_MIN] - 0.5 * dt):
+                    wh[W_SLIDE_ONSET, i] = wh[W_LOCK_ONSET, i]
             else:
                 wh[W_LOCKED, i] = 0.0
         if sc[S_CUT_PASSED] == 0.0 and v_new <= par[P_VCUT]:
             sc[S_CUT_PASSED] = 1.0
-            for i in range(4):
-                wh[W_LOCK_AT_CUT, i] = wh[W_LOCK_ONSET, i] if wh[W_LOCKED, i] == 1.0 else -1.0
         # --- divergence: a non-finite or unphysical state stops the run with a status
         bad = not (math.isfinite(v_new) and math.isfinite(sc[S_A]) and v_new < par[P_VMAX])
         for i in range(4):

@@ -27,7 +27,7 @@ S_FR = 4          # running resistance (N)
 S_VREF = 5        # speed at which the track matrices were last factorised (m/s)
 S_STOP_T = 6      # braking time, once stopped (s)
 S_STOP_S = 7      # braking distance, once stopped (m)
-S_CUT_PASSED = 8  # 1 once v has passed the lock cut-off speed
+S_CUT_PASSED = 8  # 1 once v has passed the lock cut-off speed (informative)
 S_STEPS = 9       # Newmark steps done
 N_SCALARS = 10
 
@@ -40,7 +40,7 @@ W_TB = 4             # applied brake torque (N m)
 W_PEAK_FC = 5        # peak contact force so far (N)
 W_LOCKED_TIME = 6    # total time locked (s)
 W_LOCK_ONSET = 7     # time of the latest lock onset (s)
-W_LOCK_AT_CUT = 8    # lock onset of a wheel locked when v passed the cut-off, else -1
+W_SLIDE_ONSET = 8    # onset of the wheel's first sustained lock (docs/physics.md section 4), else -1
 W_LOCKED = 9         # 1 while locked
 W_YR = 10            # rail displacement under the wheel (m)
 W_UW = 11            # wheel vertical displacement (m)
@@ -84,7 +84,8 @@ P_HOLD = 30         # 1: run-in at constant speed (no brake, no longitudinal dyn
 P_LAG = 31          # actuator lag per step: Tb += (Tcmd - Tb) * P_LAG  (1: no lag)
 P_RATE = 32         # actuator torque rate limit (N m/s; 0: none)
 P_CREEP_ALLOW = 33  # creep allowance of the excess-creep integral (-)
-N_PARAMS = 34
+P_SLIDE_MIN = 34    # a lock counts as sliding once it has lasted this long above the cut-off (s)
+N_PARAMS = 35
 
 # Kernel return statuses.
 ST_OK = 0

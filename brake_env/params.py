@@ -406,8 +406,9 @@ class NumericsParams:
     when v has moved by more than this since the last factorisation (0: every step);
     creep_regularisation_speed_mps: creep c = (v - Rw w) / max(v, this);
     stop_speed_mps: the run ends when v falls below this (the remaining stop is extrapolated at
-    the last deceleration); lock_cutoff_speed_mps: a wheel counts as locked "for the rest of the
-    run" if it is locked when v passes this speed; max_duration_s: hard limit of a braking run;
+    the last deceleration); lock_cutoff_speed_mps / sliding_min_duration_s: a wheel *slides* once a
+    lock has lasted sliding_min_duration_s with the train above the cut-off speed (its onset is the
+    lock time; docs/physics.md section 4); max_duration_s: hard limit of a braking run;
     output_interval_s: sampling of the returned time series; control_interval_s: how often a
     controller is called; contact_tolerance_n / max_iterations: the coupled contact solve.
     fem_length_m / fem_end_length_m: the fixed-frame FEM verification track.
@@ -422,6 +423,7 @@ class NumericsParams:
     creep_regularisation_speed_mps: float = 0.1
     stop_speed_mps: float = 0.01
     lock_cutoff_speed_mps: float = 3.0
+    sliding_min_duration_s: float = 0.1
     max_duration_s: float = 600.0
     run_in_s: float = 1.0
     output_interval_s: float = 0.01
@@ -442,6 +444,7 @@ class NumericsParams:
         _check_range(self, "creep_regularisation_speed_mps", 1e-4, 5.0)
         _check_range(self, "stop_speed_mps", 1e-5, 1.0)
         _check_range(self, "lock_cutoff_speed_mps", 0.0, 50.0)
+        _check_range(self, "sliding_min_duration_s", 0.0, 60.0)
         _check_range(self, "max_duration_s", 0.0, 1e5, low_open=True)
         _check_range(self, "run_in_s", 0.0, 60.0)
         _check_range(self, "output_interval_s", self.time_step_s, 10.0)

@@ -19,10 +19,10 @@ from .layout import (
     BANDW, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, TV_W0, TRAIN_VERTICAL_NAMES,
     P_BETA, P_C0, P_CA, P_CG0, P_CV, P_DT, P_FC_LIMIT, P_G, P_GAMMA, P_H1, P_H2, P_H3, P_JW, P_KH,
     P_LONG_IT, P_M, P_MAXIT, P_MB, P_MC, P_MW, P_Q0, P_REFACTOR, P_RW, P_TOL, P_TRACK, P_VCUT,
-    P_VMAX, P_VREG, P_VSTOP, P_VTOL, P_HOLD, P_LAG, P_RATE, P_CREEP_ALLOW,
+    P_VMAX, P_VREG, P_VSTOP, P_VTOL, P_HOLD, P_LAG, P_RATE, P_CREEP_ALLOW, P_SLIDE_MIN,
     S_A, S_CUT_PASSED, S_FR, S_S, S_STEPS, S_STOP_S, S_STOP_T, S_T, S_V, S_VREF,
     ST_DIVERGED, ST_NO_CONVERGENCE, ST_STOPPED,
-    W_CREEP, W_F, W_FC, W_LOCK_AT_CUT, W_LOCK_ONSET, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_PEAK_FC,
+    W_CREEP, W_F, W_FC, W_SLIDE_ONSET, W_LOCK_ONSET, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_PEAK_FC,
     W_SLIP, W_TB, W_UW, W_YR, W_TCMD, W_CREEP_EXCESS,
 )
 from .model import (
@@ -213,6 +213,7 @@ class Simulator:
         par[P_LAG] = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
         par[P_RATE] = sc.actuator.actuator_rate_limit_nm_per_s
         par[P_CREEP_ALLOW] = num.creep_allowance
+        par[P_SLIDE_MIN] = num.sliding_min_duration_s
         self.par = par
         self._initial = None
         if rebuild:
@@ -353,7 +354,7 @@ class Simulator:
         self.wh[W_LOCKED_TIME] = 0.0
         self.wh[W_LOCK_ONSET] = 0.0
         self.wh[W_LOCKED] = 0.0
-        self.wh[W_LOCK_AT_CUT] = -1.0
+        self.wh[W_SLIDE_ONSET] = -1.0
         self.status = 0
 
     def begin_run_in(self, scenario: Scenario | None = None) -> int:
@@ -545,10 +546,9 @@ class Simulator:
 
     @property
     def lock_time_s(self) -> list[float | None]:
-        """Per wheel: the lock onset of a wheel that stayed locked down to the cut-off speed."""
-        if self.sc[S_CUT_PASSED] == 0.0:
-            return [None] * 4
-        return [float(x) if x >= 0 else None for x in self.wh[W_LOCK_AT_CUT]]
+        """Per wheel: the onset of sliding, i.e. of the first lock that lasted ``sliding_min_duration_s``
+        with the train above the lock cut-off speed (docs/physics.md section 4); None if it never slid."""
+        return [float(x) if x >= 0 else None for x in self.wh[W_SLIDE_ONSET]]
 
     @property
     def rail_displacement_m(self) -> np.ndarray:
@@ -589,8 +589,8 @@ SERIES_PER_WHEEL = ("wheel_speed_rad_s", "creep", "contact_force_n", "adhesion_f
 class BrakingResult:
     """Summary and time series of one braking run (SI units; per-wheel arrays n x 4, wheel 1 first).
 
-    ``lock_time_s[i]``: time from brake application to the lock after which wheel i stayed locked
-    until the lock cut-off speed, or None. ``daf``: peak contact force over the static load.
+    ``lock_time_s[i]``: time from brake application to the onset of wheel i's sliding (its first lock
+    that lasted ``sliding_min_duration_s`` with the train above the lock cut-off speed), or None. ``daf``: peak contact force over the static load.
     ``braking_time_s`` / ``braking_distance_m`` are None if the train did not stop within
     ``max_duration_s``.
     """

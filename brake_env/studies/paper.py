@@ -33,7 +33,7 @@ def _sliding(torque_nm: float, initial_speed_mps: float, rail: str, options: dic
 
 def threshold_case(kind: str, initial_speed_mps: float, rail: str, tolerance_nm: float = 25.0,
                    high_nm: float = 60e3, **options: Any) -> dict[str, Any]:
-    """Bisection for the optimal torque (the largest at which no wheel slides to the cut-off) or the
+    """Bisection for the optimal torque (the largest at which no wheel slides, docs/physics.md section 4) or the
     critical torque (the smallest at which all four do), in N m."""
     if kind not in ("optimal", "critical"):
         raise ValueError(f"kind = {kind!r}: must be 'optimal' or 'critical'")

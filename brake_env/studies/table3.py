@@ -1,7 +1,7 @@
 """The paper's Table 3: sliding behaviour of each wheel against the braking torque (70 m/s, dry).
 
 Each row: one constant torque on all four wheels from t = 0; the braking time and, per wheel,
-the time from brake application to the lock that lasts to the cut-off speed. Printed beside
+the time from brake application to the onset of sliding (docs/physics.md section 4). Printed beside
 the paper's numbers with the acceptance checks (same wheels lock; tb within 4 %; lock times
 within 0.5 s), and optionally for other Winkler stiffnesses and irregularity wavelengths.
 """

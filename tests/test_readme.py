@@ -1,0 +1,74 @@
+"""Every snippet and command of the README runs as written: the Python blocks are executed in order,
+and every command line of train.py, evaluate.py and the studies parses (templates filled in)."""
+
+import re
+import shlex
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def _blocks(lang, text=README):
+    return re.findall(rf"```{lang}\n(.*?)```", text, flags=re.S)
+
+
+def test_the_python_snippets_run_in_order():
+    namespace: dict = {}
+    for block in _blocks("python"):
+        exec(compile(block, "README.md", "exec"), namespace)
+    import brake_env
+
+    help_target = brake_env.env.HSBrakeEnv          # README: help(brake_env.env.HSBrakeEnv)
+    assert "## Observation Space" in help_target.__doc__
+
+
+def _command_lines():
+    text = README.replace("\\\n", " ")
+    lines = []
+    for block in _blocks("bash", text) + re.findall(r"\n    (python [^\n]+)", text) + re.findall(r"`(python [^`]+)`", text):
+        for line in block.splitlines():
+            line = line.strip()
+            for part in line.split("&&"):
+                part = part.strip()
+                if part.startswith("python ") and not part.startswith("python -m pytest"):
+                    lines.append(part)
+    return lines
+
+
+def _fill(arg):
+    return {"ppo|sac": "ppo", "N": "1000", "S": "0", "runs/NAME": "runs/x", "NAME": "table3", "DIR": "results",
+            "ADDRESS": "local", "NAME=VALUE": "h1=0.9"}.get(arg, arg)
+
+
+def test_every_command_line_parses():
+    sys.path.insert(0, str(ROOT))
+    import evaluate
+    import train
+    from brake_env.studies.__main__ import build_parser
+
+    seen = set()
+    for line in _command_lines():
+        args = [_fill(a) for a in shlex.split(line.replace("[", "").replace("]", "").replace("...", ""))]
+        if args[1] == "train.py":
+            train.parse_args(args[2:])
+        elif args[1] == "evaluate.py":
+            evaluate.check_args(evaluate.parse_args(args[2:]))
+        elif args[1:3] == ["-m", "brake_env.studies"]:
+            build_parser().parse_args(args[3:])
+        elif args[1].startswith("benchmarks/"):
+            assert (ROOT / args[1]).exists(), line
+        else:
+            pytest.fail(f"README command not covered: {line}")
+        seen.add(args[1])
+    assert {"train.py", "evaluate.py", "-m"} <= seen
+
+
+def test_the_shipped_policy_command_uses_a_new_folder_and_its_config_exists():
+    line = next(l for l in _command_lines() if "agents/policies/ppo-hsbrake/config.yml" in l)
+    args = shlex.split(line)
+    out = Path(args[args.index("--out") + 1])
+    assert not (ROOT / out).exists() and (ROOT / "agents/policies/ppo-hsbrake/config.yml").exists()
