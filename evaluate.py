@@ -61,11 +61,11 @@ def check_args(args: argparse.Namespace) -> None:
     if args.env not in gym.registry:
         raise SystemExit(f"evaluate.py: --env {args.env!r} unknown; HSBrake ids: "
                          f"{', '.join(k for k in gym.registry if k.startswith('HSBrake'))}")
-    from agents.registry import make_agent
+    from agents.registry import check_agent_name
 
     for name in dict.fromkeys(args.agents or STANDARD_AGENTS):
         try:
-            make_agent(name)
+            check_agent_name(name)      # without loading a model: torch must not start before the workers fork
         except (ValueError, FileNotFoundError) as err:
             raise SystemExit(f"evaluate.py: --agents {name}: {err}") from None
 

@@ -130,6 +130,8 @@ def warm_start(model, env, pretrain_cfg: dict[str, Any], seed: int, out: Path) -
     from agents.imitation import collect_demonstrations, pretrain
 
     t0 = time.perf_counter()
+    print(f"warm start: collecting {int(pretrain_cfg['episodes'])} episodes of {pretrain_cfg['demonstrator']}, "
+          "then fitting the actor and critic", flush=True)
     data = collect_demonstrations(env.venv, pretrain_cfg["demonstrator"], int(pretrain_cfg["episodes"]),
                                   float(model.gamma), seed)
     env.obs_rms.mean = data["obs"].mean(axis=0).astype(np.float64)

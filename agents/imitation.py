@@ -28,6 +28,9 @@ def collect_demonstrations(venv, demonstrator: str, episodes: int, gamma: float,
     obs = venv.reset()
     width = base.observation_space.shape[0]
     state, starts, done_eps = None, np.ones(n, dtype=bool), 0
+    from tqdm import tqdm
+
+    bar = tqdm(total=episodes, desc=f"demonstrations ({demonstrator})", unit="episode", leave=False)
     while done_eps < episodes:
         raw = obs[:, :width]                      # the env's own observation, before the features
         action, state = agent.predict(raw, state, starts, True)
@@ -46,8 +49,10 @@ def collect_demonstrations(venv, demonstrator: str, episodes: int, gamma: float,
                 ret_buf += rets[::-1]
                 traj_obs[i], traj_act[i], traj_rew[i] = [], [], []
                 done_eps += 1
+                bar.update()
         starts = dones
         obs = new_obs
+    bar.close()
     return {"obs": np.array(obs_buf, dtype=np.float32), "actions": np.array(act_buf, dtype=np.float32),
             "returns": np.array(ret_buf, dtype=np.float32)}
 

@@ -13,6 +13,25 @@ NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp"
          "PATH (a run folder or model .zip)")
 
 
+RULE_BASED = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "shipped")
+
+
+def check_agent_name(name: str) -> None:
+    """Raise ValueError / FileNotFoundError for a name :func:`make_agent` would refuse, without
+    building the agent (no model is loaded, so no torch state exists before worker processes fork)."""
+    if name.startswith("constant:") or name in RULE_BASED:
+        if name.startswith("constant:"):
+            make_agent(name)
+        return
+    path = Path(name)
+    if path.exists() or "/" in name or name.endswith(".zip"):
+        from .rl import _resolve
+
+        _resolve(path, "model")
+        return
+    raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")
+
+
 def make_agent(name: str) -> Agent:
     """constant:10000, optimal-constant, optimal-constant-dry, wsp, slip-pi, ppo, or a saved model's path."""
     if name.startswith("constant:"):

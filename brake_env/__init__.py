@@ -28,16 +28,18 @@ def _register() -> None:
 
     specs = {
         # the paper's case: 70 m/s, dry rail, 1.5 mm sinusoid of 3 m, MEM track
-        "HSBrake-v0": ({}, 6000),
+        "HSBrake-v0": {},
         # 50-90 m/s, dry / wet / sudden change of adhesion, random irregularity
-        "HSBrakeRandom-v0": ({"initial_speed_mps": (50.0, 90.0), "rail": ("dry", "wet", "change"),
-                              "irregularity": "random"}, 12000),
+        "HSBrakeRandom-v0": {"initial_speed_mps": (50.0, 90.0), "rail": ("dry", "wet", "change"),
+                             "irregularity": "random"},
         # rigid track, smooth rail: for quick experiments
-        "HSBrakeFast-v0": ({"track": "rigid", "irregularity": "smooth"}, 6000),
+        "HSBrakeFast-v0": {"track": "rigid", "irregularity": "smooth"},
     }
-    for env_id, (kwargs, steps) in specs.items():
+    # no registered max_episode_steps: each episode's time limit fits its scenario (HSBrakeEnv,
+    # max_episode_s, Episode End); gymnasium.make(..., max_episode_steps=N) still adds a TimeLimit
+    for env_id, kwargs in specs.items():
         if env_id not in registry:
-            register(id=env_id, entry_point="brake_env.env:HSBrakeEnv", kwargs=kwargs, max_episode_steps=steps,
+            register(id=env_id, entry_point="brake_env.env:HSBrakeEnv", kwargs=kwargs,
                      vector_entry_point="brake_env.vector:HSBrakeVectorEnv")
 
 

@@ -133,8 +133,11 @@ class HSBrakeEnv(gym.Env):
     ## Episode End
 
     Terminates when the train has stopped (speed below 0.01 m/s), or, with ``terminate_on_lock=True``,
-    when a wheel locks above the lock cut-off speed (``info["terminated_on_lock"]``). Truncated by the
-    registered ``TimeLimit`` (``max_episode_steps``). Stepping an ended episode raises ``RuntimeError``:
+    when a wheel locks above the lock cut-off speed (``info["terminated_on_lock"]``). Truncated at the
+    episode's time limit, which fits the scenario: ``max_episode_s="auto"`` (default) gives
+    ``max(60 s, 4 v0 / (mu0 g))`` with mu0 the lowest peak friction along the rail (60 s at 70 m/s dry,
+    95 s at 70 m/s wet, 204 s at 150 m/s wet); a number fixes it, None removes it.
+    ``gymnasium.make(..., max_episode_steps=N)`` adds Gymnasium's ``TimeLimit`` on top, as usual. Stepping an ended episode raises ``RuntimeError``:
     call ``reset()``. ``info`` at every step: time, travel, speed, per-wheel creep,
     locked flags, contact and adhesion forces, applied and commanded torques, reward terms; at
     termination also ``info["braking"]``: braking distance and time, lock times, locked durations,
@@ -160,6 +163,7 @@ class HSBrakeEnv(gym.Env):
     - ``distance_weight``, ``distance_scale_m``, ``lock_weight``, ``creep_weight``, ``creep_allowance``,
       ``torque_rate_weight``, ``shaping_deceleration_mps2`` (0: off), ``terminate_on_lock``,
       ``lock_termination_penalty`` (1.0): the reward and the training options of Rewards;
+    - ``max_episode_s``: the time limit (Episode End);
     - ``simulator_options``: any other simulator option by name (``brake_env.option_names()``);
     - ``render_mode``: ``"rgb_array"`` or ``"human"``.
 
@@ -195,6 +199,7 @@ class HSBrakeEnv(gym.Env):
         shaping_deceleration_mps2: float = 0.0,
         terminate_on_lock: bool = False,
         lock_termination_penalty: float = 1.0,
+        max_episode_s: float | str | None = "auto",
         simulator_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -234,6 +239,10 @@ class HSBrakeEnv(gym.Env):
         self.max_torque_nm = float(max_torque_nm)
         self.sensor_noise = float(sensor_noise)
         self.observe_train_speed = bool(observe_train_speed)
+        if not (max_episode_s is None or max_episode_s == "auto"
+                or (isinstance(max_episode_s, (int, float)) and math.isfinite(max_episode_s) and max_episode_s > 0)):
+            raise ValueError(f"max_episode_s = {max_episode_s!r}: must be 'auto', None (no limit) or a time > 0 s")
+        self.max_episode_s = max_episode_s
         for name, value in (("terminate_on_lock", terminate_on_lock), ("observe_train_speed", observe_train_speed)):
             if not isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{name} = {value!r}: must be True or False")
@@ -298,6 +307,7 @@ class HSBrakeEnv(gym.Env):
         self._renderer = None
         self._steps = 0
         self._ended = True           # no episode until reset()
+        self._limit_steps: int | None = None
         self._potential_now = 0.0
 
     # ---------------------------------------------------------------- argument checks
@@ -360,6 +370,22 @@ class HSBrakeEnv(gym.Env):
             return Irregularity.random(np.random.default_rng(0), self.irregularity_level)
         return Irregularity.sinusoid() if spec[0] == "sinusoid" else Irregularity.smooth()
 
+    def episode_time_limit_s(self, scenario: Any) -> float | None:
+        """The episode's time limit (s): ``max_episode_s``, or with "auto" ``max(60 s, 4 v0 / (mu0 g))``,
+        mu0 the lowest peak friction coefficient along the rail: four times the stop at a constant
+        deceleration of the full peak adhesion. It fits the scenario: 60 s at 70 m/s on dry rail (the
+        stop takes 18 s at the adhesion limit), 95 s at 70 m/s wet (32 s), 204 s at 150 m/s wet (73 s)."""
+        if self.max_episode_s is None:
+            return None
+        if self.max_episode_s != "auto":
+            return float(self.max_episode_s)
+        mu0 = min(a.mu0 for _, a in scenario.rail.stretches)
+        return max(60.0, 4.0 * scenario.initial_speed_mps / (mu0 * scenario.train.g))
+
+    def _episode_limit_steps(self, scenario: Any) -> int | None:
+        limit = self.episode_time_limit_s(scenario)
+        return None if limit is None else int(math.ceil(limit / self.control_interval_s - 1e-9))
+
     def _draw_scenario(self, rng: np.random.Generator, options: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
         """The episode's scenario, drawn from ``rng`` (the env's ``np_random`` at reset; a copy of it to
         predict the next episode, brake_env.vector), and its labels."""
@@ -414,6 +440,7 @@ class HSBrakeEnv(gym.Env):
         self._last_command = np.zeros(4)
         self._steps = 0
         self._ended = False
+        self._limit_steps = self._episode_limit_steps(self._sim.scenario)
         self._potential_now = self._potential()
         self._episode = {"initial_speed_mps": v0, "rail": rail_label, "wet_start_m": wet_start,
                          "irregularity": irr_label}
@@ -470,20 +497,20 @@ class HSBrakeEnv(gym.Env):
 
     def step(self, action: Any):
         if self._ended:
-            raise RuntimeError("step() called on an episode that has ended (terminated, or never reset): "
+            raise RuntimeError("step() called on an episode that has ended (terminated, truncated, or never reset): "
                                "call reset() first")
         command = self.action_to_torque(action)
         sim = self._sim
         before = self._measure(sim.wh[None], sim.sc[None])
         sim.advance_steps(command, self._steps_per_control)
-        obs, reward, terminated, infos, extras = self._finish_steps([self], sim.wh[None], sim.sc[None],
-                                                                    command[None], before)
+        obs, reward, terminated, truncated, infos, extras = self._finish_steps([self], sim.wh[None], sim.sc[None],
+                                                                               command[None], before)
         info = unbatch_info(infos, 0)
         if extras[0]:
             info.update(extras[0])
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(reward[0]), bool(terminated[0]), False, info
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     # The step's measurements, reward, observation and info are written over a leading batch axis:
     # a lone env is a batch of one, and the vector env (brake_env.vector) runs the same code on the
@@ -508,8 +535,9 @@ class HSBrakeEnv(gym.Env):
     def _finish_steps(self, envs: Sequence["HSBrakeEnv"], wh: np.ndarray, sc: np.ndarray, commands: np.ndarray,
                       before: tuple[np.ndarray, np.ndarray, np.ndarray]):
         """After the simulation of a step of ``envs`` (stacked state ``wh`` (B, rows, 4), ``sc`` (B, n)):
-        observations (B, n_obs), rewards (B,), terminations (B,), infos as arrays (B, ...), and per env
-        the extra info of an ended episode (``braking``, ``terminated_on_lock``) or None."""
+        observations (B, n_obs), rewards (B,), terminations (B,), truncations (B,, the episode time
+        limit), infos as arrays (B, ...), and per env the extra info of an ended episode (``braking``,
+        ``terminated_on_lock``) or None."""
         travel0, locked0, excess0 = before
         stopped = np.array([e._sim.stopped for e in envs])
         w = self.weights
@@ -541,15 +569,17 @@ class HSBrakeEnv(gym.Env):
         for value in terms.values():
             reward += value
         extras: list[dict[str, Any] | None] = [None] * len(envs)
+        truncated = np.zeros(len(envs), dtype=np.bool_)
         for i, e in enumerate(envs):
             e._steps += 1
             e._last_command = commands[i]
-            e._ended = bool(terminated[i])
+            truncated[i] = e._limit_steps is not None and e._steps >= e._limit_steps     # as TimeLimit does
+            e._ended = bool(terminated[i] or truncated[i])
             if terminated[i]:
                 extras[i] = {"braking": e.braking_summary()}
                 if locked_early[i]:
                     extras[i]["terminated_on_lock"] = True
-        return self._observations(envs, wh, sc), reward, terminated, self._infos(wh, sc, terms), extras
+        return self._observations(envs, wh, sc), reward, terminated, truncated, self._infos(wh, sc, terms), extras
 
     def _observations(self, envs: Sequence["HSBrakeEnv"], wh: np.ndarray, sc: np.ndarray) -> np.ndarray:
         """The observations (B, n_obs) of the class docstring, noise added per env, clipped to the bounds."""

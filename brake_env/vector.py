@@ -75,8 +75,8 @@ def stack_infos(infos: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
 class HSBrakeVectorEnv(VectorEnv):
     """N HSBrake-v0 envs stepped together (see the module docstring).
 
-    - ``num_envs``: N >= 1; ``max_episode_steps``: the time limit of each env (``gymnasium.make_vec``
-      passes the registered one), None for none; ``num_threads``: threads of the parallel kernel
+    - ``num_envs``: N >= 1; ``max_episode_steps``: an extra time limit in steps (as ``TimeLimit``), None
+      for none (each env truncates at its own ``max_episode_s`` anyway); ``num_threads``: threads of the parallel kernel
       (default: every core); ``autoreset_mode``: ``"next_step"`` (Gymnasium's default: the step after an
       episode ends resets that env and ignores its action, reward 0) or ``"same_step"`` (the env resets
       within the step that ended it; the last observation and info are in ``infos["final_obs"]`` and
@@ -235,10 +235,10 @@ class HSBrakeVectorEnv(VectorEnv):
         if not all_run:
             wh, sc = wh[run], sc[run]
             before = tuple(b[run] for b in before)
-        obs, rewards, terminations, infos, extras = lead._finish_steps(envs, wh, sc, commands_r, before)
+        obs, rewards, terminations, truncations, infos, extras = lead._finish_steps(envs, wh, sc, commands_r, before)
         limit = self.max_episode_steps
-        truncations = (np.array([e._steps >= limit for e in envs]) if limit is not None
-                       else np.zeros(len(envs), dtype=np.bool_))
+        if limit is not None:                           # an extra limit, as gymnasium's TimeLimit adds
+            truncations |= np.array([e._steps >= limit for e in envs], dtype=np.bool_)
         return obs, rewards, terminations, truncations, infos, extras
 
     # ---------------------------------------------------------------- resets and pre-warming

@@ -58,6 +58,22 @@ def test_batched_lock_flags_agree_with_full_braking_runs():
     assert flags.tolist() == full and not full[0] and full[-1]
 
 
+def test_creep_oracle_matches_a_brute_force_search_of_the_creep_target():
+    from agents.rule_based import CreepOracle, _episode_env_kwargs, best_creep_target, creep_target_distances
+
+    env = gym.make("HSBrakeFast-v0", initial_speed_mps=40.0, rail="wet")
+    env.reset(seed=0)
+    best = best_creep_target(env, use_cache=False)
+    grid = np.linspace(0.005, 0.12, 47)
+    dist, locked = creep_target_distances(_episode_env_kwargs(env), np.append(grid, best))
+    brute = np.min(np.where(locked[:-1] > 0, np.inf, dist[:-1]))
+    assert locked[-1] == 0.0 and dist[-1] <= brute * 1.001          # as short as the finest grid, or shorter
+    oracle = run_episode(env, CreepOracle(), seed=0)
+    assert oracle.braking_distance_m == pytest.approx(dist[-1], rel=1e-9) and max(oracle.locked_duration_s) == 0.0
+    pi = run_episode(env, SlipPI(), seed=0)
+    assert oracle.braking_distance_m < pi.braking_distance_m             # wet rail: 2 % creep is far too low
+
+
 def test_slip_pi_brakes_closer_to_the_limit_than_the_optimal_constant():
     env = gym.make("HSBrakeFast-v0")
     pi = run_episode(env, SlipPI(), seed=0)

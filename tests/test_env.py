@@ -38,9 +38,8 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id):
 
 
 def test_registered_ids_and_spec():
-    for env_id, steps in (("HSBrake-v0", 6000), ("HSBrakeRandom-v0", 12000), ("HSBrakeFast-v0", 6000)):
-        spec = gym.spec(env_id)
-        assert spec.max_episode_steps == steps
+    for env_id in ("HSBrake-v0", "HSBrakeRandom-v0", "HSBrakeFast-v0"):
+        assert gym.spec(env_id).max_episode_steps is None       # the env's own, scenario-fitted limit
     env = gym.make("HSBrake-v0")
     u = env.unwrapped
     assert u.track == "mem" and u._speed_range == (70.0, 70.0) and u._rail_spec == ("dry",)
@@ -244,3 +243,28 @@ def test_rgb_array_frames_and_video_recording(tmp_path):
     videos = list(folder.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
     assert HSBrakeEnv.metadata["render_fps"] > 0
+
+
+def test_the_time_limit_fits_the_scenario_and_truncation_ends_the_episode():
+    limits = {}
+    for v0, rail in ((70.0, "dry"), (70.0, "wet"), (150.0, "dry"), (150.0, "wet")):
+        env = gym.make("HSBrake-v0", initial_speed_mps=v0, rail=rail, track="rigid")
+        env.reset(seed=0)
+        limits[(v0, rail)] = env.unwrapped._limit_steps * env.unwrapped.control_interval_s
+    assert limits[(70.0, "dry")] == pytest.approx(60.0)                 # HSBrake-v0 as before
+    from brake_env.limits import adhesion_limit
+
+    for (v0, rail), limit in limits.items():                            # room over the best possible stop
+        best = adhesion_limit(brake_env.build_scenario(v0, rail, irregularity="smooth")).braking_time_s
+        assert limit > 1.5 * best, (v0, rail)
+    env = gym.make("HSBrakeFast-v0", max_episode_s=0.05)
+    env.reset(seed=0)
+    for k in range(5):
+        *_, term, trunc, _ = env.step(env.action_space.sample())
+        if trunc:
+            break
+    assert trunc and not term and k == 4
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(env.action_space.sample())
+    with pytest.raises(ValueError, match="max_episode_s"):
+        gym.make("HSBrakeFast-v0", max_episode_s=-1.0)
