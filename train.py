@@ -36,6 +36,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--env", default="HSBrake-v0", help="environment id (default: HSBrake-v0)")
     p.add_argument("--timesteps", type=int, required=True, help="total environment steps")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="train these seeds side by side, into OUT/seed_S (local processes, or --ray)")
+    p.add_argument("--jobs", type=int, default=None, help="with --seeds: parallel runs (default: one per core)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="with --seeds: run them on a Ray cluster (pip install -e '.[ray]'; 'local' starts one here)")
     p.add_argument("--out", type=Path, required=True, help="run folder")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="hyperparameter YAML")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -155,14 +160,96 @@ def warm_start(model, env, pretrain_cfg: dict[str, Any], seed: int, out: Path) -
           f"actor mse {losses['actor_mse']:.4f}, critic mse {losses['critic_mse']:.4f}")
 
 
+def run_seeds(args: argparse.Namespace, argv: list[str]) -> int:
+    """``--seeds``: one ordinary run per seed into OUT/seed_S, as child processes of this script
+    (``--jobs`` at a time, the cores shared out between them) or as Ray tasks (``--ray``)."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    base = [a for a in argv]
+    for flag, takes in (("--seeds", "many"), ("--jobs", 1), ("--ray", 1), ("--out", 1), ("--seed", 1)):
+        while flag in base:
+            i = base.index(flag)
+            j = i + 1
+            if takes == "many":
+                while j < len(base) and not base[j].startswith("--"):
+                    j += 1
+            else:
+                j += takes
+            del base[i:j]
+    cores = os.cpu_count() or 1
+    jobs = args.jobs or min(len(args.seeds), cores)
+    if jobs < 1:
+        raise SystemExit(f"train.py: --jobs {args.jobs}: must be at least 1")
+    commands = [[sys.executable, str(ROOT / "train.py"), *base, "--seed", str(s), "--out", str(args.out / f"seed_{s}"),
+                 "--no-progress"] for s in args.seeds]
+    threads = str(max(1, cores // jobs))
+    t0 = time.perf_counter()
+    if args.ray is not None:
+        results = _run_on_ray(commands, args.ray, threads)
+    else:
+        def run(cmd: list[str]) -> tuple[int, str]:
+            res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
+                                 env={**os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"})
+            return res.returncode, (res.stdout + res.stderr).strip().splitlines()[-1] if (res.stdout + res.stderr).strip() else ""
+
+        with ThreadPoolExecutor(max_workers=jobs) as ex:
+            results = list(ex.map(run, commands))
+    failed = 0
+    for seed, (code, last) in zip(args.seeds, results):
+        print(f"seed {seed}: {'ok' if code == 0 else f'failed ({code})'}: {last}")
+        failed += code != 0
+    print(f"{len(args.seeds)} seeds in {time.perf_counter() - t0:.0f} s ({jobs} at a time); runs in {args.out}/seed_*;"
+          f" aggregate with: python -m agents.aggregate NAME='{args.out}/seed_*'")
+    return 1 if failed else 0
+
+
+def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[tuple[int, str]]:
+    try:
+        import ray
+    except ImportError:
+        raise SystemExit("train.py: --ray needs Ray: pip install -e '.[ray]'") from None
+    try:
+        if address == "local":
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        else:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                     runtime_env={"working_dir": str(ROOT), "excludes": ["runs", "results", ".git"]})
+    except Exception as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise SystemExit(f"train.py: --ray {address}: cannot connect to a Ray cluster there "
+                         f"({type(err).__name__}: {first})") from None
+
+    @ray.remote(num_cpus=int(threads))
+    def run(cmd: list[str]) -> tuple[int, str]:
+        import os as _os
+        import subprocess as _sp
+
+        res = _sp.run(cmd, capture_output=True, text=True,
+                      env={**_os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"})
+        out = (res.stdout + res.stderr).strip()
+        return res.returncode, out.splitlines()[-1] if out else ""
+
+    try:
+        return ray.get([run.remote(c) for c in commands])
+    finally:
+        ray.shutdown()
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
+    if args.seeds:
+        if args.resume:
+            raise SystemExit("train.py: --seeds with --resume: resume each OUT/seed_S run on its own")
+        return run_seeds(args, argv)
     import torch
 
     torch.set_num_threads(1)
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
+    from agents.protocol import VALIDATION, ProtocolCallback, test_run
     from agents.training import ProgressBar, SaveNormalization, make_training_env, policy_kwargs_from
     from brake_env.studies.runner import warm_numba_cache
 
@@ -192,6 +279,7 @@ def main(argv: list[str] | None = None) -> int:
 
     warm_numba_cache()          # workers then load the compiled kernels instead of compiling them
     cfg = dict(cfg)
+    protocol = cfg.pop("protocol", None)
     eval_freq = int(cfg.pop("eval_freq", 25000))
     n_eval = int(cfg.pop("n_eval_episodes", 2))
     ckpt_freq = int(cfg.pop("checkpoint_freq", 25000))
@@ -228,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"), deterministic=True,
                      verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.pkl")),
         ProgressBar(args.timesteps, disable=args.no_progress),
+        *([ProtocolCallback(out, int(protocol.get("eval_freq", 100_000)), env_id=protocol.get("env", "HSBrake-v0"),
+                            cases=VALIDATION[:protocol.get("validation")])] if protocol else []),
     ])
     t0 = time.perf_counter()
     remaining = max(args.timesteps - done, 0)
@@ -242,6 +332,11 @@ def main(argv: list[str] | None = None) -> int:
           f"({summary['steps_per_s']:.0f} steps/s); model in {out / 'model.zip'}")
     env.close()
     eval_env.close()
+    if protocol:
+        res = test_run(out, limit=protocol.get("test"))
+        vals = [np.inf if v is None else v for eps in res["over_limit_pct"] for v in eps]
+        print(f"test: {len(vals)} held-out episodes, mean distance over the adhesion limit {np.mean(vals):+.2f} % "
+              f"(checkpoint {res['checkpoint']}); {out / 'test.json'}")
     return 0
 
 

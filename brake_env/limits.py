@@ -19,7 +19,7 @@ from scipy.optimize import minimize_scalar
 
 from .kernels import polach_force, stretch_index
 from .model import creep_coefficient, quasi_static_wheel_loads
-from .params import Scenario
+from .params import Irregularity, Scenario
 
 __all__ = ["AdhesionLimit", "adhesion_limit", "peak_adhesion_force", "peak_adhesion_forces"]
 
@@ -98,8 +98,16 @@ def _wheel_forces(v: float, s: float, sc: Scenario, starts: np.ndarray, table: n
 
 
 def adhesion_limit(scenario: Scenario, stop_speed_mps: float = 0.01) -> AdhesionLimit:
-    """Integrate the stop at the adhesion peak of every wheel (see the module docstring)."""
+    """Integrate the stop at the adhesion peak of every wheel (see the module docstring).
+
+    The irregularity does not enter the limit, so scenarios that differ only in their track profile
+    share one cached result."""
+    if scenario.irregularity.kind != "smooth":
+        scenario = scenario.replace(irregularity=_SMOOTH)
     return _adhesion_limit_cached(scenario, stop_speed_mps)
+
+
+_SMOOTH = Irregularity.smooth()
 
 
 @lru_cache(maxsize=256)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import yaml
 import pytest
 
 import brake_env
@@ -281,3 +282,24 @@ def test_the_shipped_policy_loads_and_brakes_without_locking():
     opt = run_episode(env, OptimalConstantTorque(), seed=0)
     assert r.stopped and max(r.locked_duration_s) == 0.0
     assert r.braking_distance_m < 0.9 * opt.braking_distance_m
+
+
+def test_seeds_side_by_side_with_the_protocol_then_aggregate(tmp_path):
+    out = tmp_path / "multi"
+    cmd = [sys.executable, "train.py", "--algo", "ppo", "--env", "HSBrakeFast-v0", "--timesteps", "256",
+           "--seeds", "0", "1", "--out", str(out), "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+           "--set", "protocol={eval_freq: 128, env: HSBrakeFast-v0, validation: 1, test: 2}",
+           "--set", "eval_freq=100000", "--set", "checkpoint_freq=100000"]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "seed 0: ok" in res.stdout and "seed 1: ok" in res.stdout
+    for s in (0, 1):
+        run = out / f"seed_{s}"
+        val = json.loads((run / "eval" / "validation.json").read_text())
+        test = json.loads((run / "test.json").read_text())
+        assert val["timesteps"][0] == 128 and val["best"]["timesteps"] in val["timesteps"]
+        assert len(test["scenarios"]) == 2 and (run / test["checkpoint"]).exists()
+        assert yaml.safe_load((run / "config.yml").read_text())["seed"] == s
+    agg = subprocess.run([sys.executable, "-m", "agents.aggregate", f"tiny={out}/seed_*", "--out", str(tmp_path / "agg"),
+                          "--reps", "200"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert agg.returncode == 0 and "tiny" in agg.stdout

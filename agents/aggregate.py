@@ -1,0 +1,176 @@
+"""Aggregate training runs as the field reports them: per agent, the interquartile mean (IQM) of the
+distance over the adhesion limit with a 95 % stratified bootstrap confidence interval (rliable,
+Agarwal et al. 2021), on the held-out test scenarios, and learning curves (IQM and CI band against
+env steps) on the validation scenarios.
+
+    python -m agents.aggregate ppo=runs/ppo/seed_* learned=runs/learned/seed_* --out docs/figures
+
+A run folder contributes two files:
+
+- ``test.json``: ``{"scenarios": [label, ...], "over_limit_pct": [[episode %, ...] per scenario]}``, the
+  chosen checkpoint on the held-out test scenarios (used neither in training nor to choose it);
+- ``eval/validation.json``: ``{"timesteps": [...], "scenarios": [...], "over_limit_pct": [[% per
+  scenario] per evaluation]}``, the validation curve from which the checkpoint was chosen.
+
+Scores are runs x scenarios (each the mean over that scenario's episodes); the bootstrap resamples
+runs within each scenario (rliable's stratified bootstrap). A run with a stop that never ended
+(``None``) scores ``+inf`` on that scenario, which the IQM tolerates while it stays in the outer
+quartiles. Prints a table and writes ``aggregate.json`` and ``learning_curves.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["load_runs", "score_matrix", "aggregate", "curves", "main"]
+
+FAIL_PCT = math.inf
+
+
+def _mean_pct(values: list[float | None]) -> float:
+    vals = [FAIL_PCT if v is None else float(v) for v in values]
+    return float(np.mean(vals)) if vals else math.nan
+
+
+def load_runs(folders: list[Path]) -> list[dict[str, Any]]:
+    """The test results and validation curves of run folders (each must have test.json)."""
+    runs = []
+    for folder in folders:
+        folder = Path(folder)
+        test_path = folder / "test.json"
+        if not test_path.exists():
+            raise FileNotFoundError(f"{folder}: no test.json (a run trained with the protocol writes it at the end)")
+        run = {"folder": str(folder), "test": json.loads(test_path.read_text())}
+        val = folder / "eval" / "validation.json"
+        run["validation"] = json.loads(val.read_text()) if val.exists() else None
+        runs.append(run)
+    return runs
+
+
+def score_matrix(runs: list[dict[str, Any]]) -> tuple[np.ndarray, list[str]]:
+    """(runs x scenarios) mean distance over the limit (%) on the test scenarios, scenarios aligned."""
+    labels = list(runs[0]["test"]["scenarios"])
+    for r in runs:
+        if list(r["test"]["scenarios"]) != labels:
+            raise ValueError(f"{r['folder']}: its test scenarios differ from {runs[0]['folder']}'s")
+    return np.array([[_mean_pct(eps) for eps in r["test"]["over_limit_pct"]] for r in runs]), labels
+
+
+def _iqm_ci(matrix: np.ndarray, reps: int, seed: int) -> tuple[float, float, float]:
+    from rliable import library as rly
+    from rliable import metrics
+
+    ok = matrix[np.isfinite(matrix)]
+    big = 10.0 * float(np.max(np.abs(ok))) + 100.0 if ok.size else 1e9     # a failed stop: far worse than any
+    finite = np.where(np.isfinite(matrix), matrix, big)
+    import warnings
+
+    with warnings.catch_warnings():          # arch's notice about its future default generator
+        warnings.simplefilter("ignore", FutureWarning)
+        point, interval = rly.get_interval_estimates({"x": finite}, lambda x: np.array([metrics.aggregate_iqm(x)]),
+                                                     reps=reps, random_state=np.random.RandomState(seed))
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+def aggregate(groups: dict[str, list[dict[str, Any]]], reps: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
+    """Per agent: IQM and 95 % CI of the distance over the limit on the test set, plus per-scenario medians."""
+    rows = []
+    for name, runs in groups.items():
+        m, labels = score_matrix(runs)
+        iqm, lo, hi = _iqm_ci(m, reps, seed)
+        rows.append({"agent": name, "runs": len(runs), "iqm_over_limit_pct": iqm, "ci95": [lo, hi],
+                     "median_per_scenario": dict(zip(labels, np.median(m, axis=0).tolist())),
+                     "worst_run_mean_pct": float(np.max(np.mean(m, axis=1)))})
+    return rows
+
+
+def curves(groups: dict[str, list[dict[str, Any]]], reps: int = 500, seed: int = 0) -> dict[str, dict[str, list]]:
+    """Per agent, at each common evaluation step: IQM and 95 % CI over runs x validation scenarios."""
+    out = {}
+    for name, runs in groups.items():
+        vals = [r["validation"] for r in runs if r["validation"]]
+        if not vals:
+            continue
+        n = min(len(v["timesteps"]) for v in vals)
+        steps = vals[0]["timesteps"][:n]
+        iqm, lo, hi = [], [], []
+        for k in range(n):
+            m = np.array([[FAIL_PCT if x is None else x for x in v["over_limit_pct"][k]] for v in vals])
+            a, b, c = _iqm_ci(m, reps, seed)
+            iqm.append(a)
+            lo.append(b)
+            hi.append(c)
+        out[name] = {"timesteps": steps, "iqm": iqm, "ci_low": lo, "ci_high": hi}
+    return out
+
+
+def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for name, c in curve_data.items():
+        ax.plot(c["timesteps"], c["iqm"], label=name)
+        ax.fill_between(c["timesteps"], c["ci_low"], c["ci_high"], alpha=0.25)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("distance over the adhesion limit (%)\nIQM, 95 % CI (validation set)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    lines = [f"{'agent':<16} {'runs':>4} {'IQM over limit %':>17} {'95 % CI':>17} {'worst run %':>12}"]
+    for r in rows:
+        ci = "[{:+.2f}, {:+.2f}]".format(*r["ci95"])
+        lines.append(f"{r['agent']:<16} {r['runs']:>4} {r['iqm_over_limit_pct']:>+17.2f} {ci:>17} "
+                     f"{r['worst_run_mean_pct']:>+12.2f}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m agents.aggregate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("groups", nargs="+", metavar="NAME=GLOB", help="an agent's name and its run folders (a glob)")
+    p.add_argument("--out", type=Path, default=Path("results") / "aggregate")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    args = p.parse_args(argv)
+    groups = {}
+    for item in args.groups:
+        if "=" not in item:
+            raise SystemExit(f"python -m agents.aggregate: {item!r}: expected NAME=GLOB")
+        name, pattern = item.split("=", 1)
+        folders = sorted(Path(f) for f in glob.glob(pattern) if Path(f).is_dir())
+        if not folders:
+            raise SystemExit(f"python -m agents.aggregate: {name}={pattern}: no run folder matches")
+        try:
+            groups[name] = load_runs(folders)
+        except (FileNotFoundError, ValueError) as err:
+            raise SystemExit(f"python -m agents.aggregate: {name}: {err}") from None
+    rows = aggregate(groups, args.reps)
+    print(format_table(rows))
+    data = curves(groups)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "aggregate.json").write_text(json.dumps({"rows": rows, "curves": data}, indent=1))
+    written = [args.out / "aggregate.json"]
+    if data:
+        written.append(plot_curves(data, args.out / "learning_curves.png"))
+    print(f"wrote {', '.join(str(w) for w in written)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

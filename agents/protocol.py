@@ -1,0 +1,130 @@
+"""The field's protocol for claims about learned agents: choose the checkpoint on a validation set,
+report on a held-out test set that neither training nor the choice saw.
+
+- Validation: 55 and 85 m/s, dry, wet and a sudden change, random track profiles (seeds 10 000+).
+- Test: 50, 60, 70, 80 and 90 m/s, dry, wet and a sudden change, random track profiles (seeds 20 000+),
+  on the MEM track of HSBrake-v0.
+
+Training draws its scenarios from the envs' own random streams, which never take these seeds, so the
+profiles and wet-rail starts of both sets are unseen. The score is the distance over the adhesion
+limit (%) of each episode (None when the train did not stop), as in the evaluation table.
+``ProtocolCallback`` evaluates the model every ``eval_freq`` steps on the validation set, writes the
+curve to ``eval/validation.json`` and keeps the best checkpoint; :func:`test_run` scores that
+checkpoint on the test set into ``test.json`` (what ``python -m agents.aggregate`` reads).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+__all__ = ["VALIDATION", "TEST", "evaluate_cases", "ProtocolCallback", "test_run"]
+
+ENV_ID = "HSBrake-v0"
+VALIDATION = [{"initial_speed_mps": v, "rail": r, "seed": 10_000 + k}
+              for k, (v, r) in enumerate((v, r) for v in (55.0, 85.0) for r in ("dry", "wet", "change"))]
+TEST = [{"initial_speed_mps": v, "rail": r, "seed": 20_000 + k}
+        for k, (v, r) in enumerate((v, r) for v in (50.0, 60.0, 70.0, 80.0, 90.0) for r in ("dry", "wet", "change"))]
+
+
+def _label(case: dict[str, Any]) -> str:
+    return f"{case['initial_speed_mps']:g} m/s {case['rail']}"
+
+
+def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> dict[str, Any]:
+    """Run ``agent`` on each case (its own episode, random track profile, seeded); per scenario label
+    the list of distances over the adhesion limit (%)."""
+    import gymnasium as gym
+
+    from .evaluation import run_episode
+
+    by_label: dict[str, list] = {}
+    for case in cases:
+        env = gym.make(env_id, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
+        try:
+            r = run_episode(env, agent, case["seed"], record_every=10**9)
+        finally:
+            env.close()
+        by_label.setdefault(_label(case), []).append(r.over_limit_pct)
+    return {"scenarios": list(by_label), "over_limit_pct": list(by_label.values())}
+
+
+def _mean(per_scenario: list[list]) -> float:
+    vals = [np.inf if v is None else v for eps in per_scenario for v in eps]
+    return float(np.mean(vals))
+
+
+class ProtocolCallback(BaseCallback):
+    """Every ``eval_freq`` env steps: save the model and its normalisation as a checkpoint in
+    ``RUN/eval/``, score it on the validation set, append to ``eval/validation.json``; keep the best."""
+
+    def __init__(self, out: Path, eval_freq: int, cases: list[dict[str, Any]] | None = None,
+                 env_id: str = ENV_ID) -> None:
+        super().__init__()
+        self.folder = Path(out) / "eval"
+        self.eval_freq = int(eval_freq)
+        self.cases = cases or VALIDATION
+        self.env_id = env_id
+        self._last = 0
+        self.curve: dict[str, Any] = {"timesteps": [], "scenarios": None, "over_limit_pct": [], "best": None}
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.eval_freq:
+            self._last = self.num_timesteps
+            self.evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.curve["timesteps"] or self.curve["timesteps"][-1] != self.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> None:
+        from .rl import load
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        steps = int(self.num_timesteps)
+        path = self.folder / f"model_{steps}_steps.zip"
+        self.model.save(path)
+        norm = self.model.get_vec_normalize_env()
+        if norm is not None:
+            norm.save(str(self.folder / f"model_vecnormalize_{steps}_steps.pkl"))
+        res = evaluate_cases(load(path), self.cases, self.env_id)
+        c = self.curve
+        c["timesteps"].append(steps)
+        c["scenarios"] = res["scenarios"]
+        c["over_limit_pct"].append([float(np.mean([np.inf if v is None else v for v in eps]))
+                                    for eps in res["over_limit_pct"]])
+        score = _mean(res["over_limit_pct"])
+        best = c["best"]
+        if best is None or score < best["mean_over_limit_pct"]:
+            if best is not None:                 # only the best and the latest checkpoints are kept
+                self._remove(best["timesteps"])
+            c["best"] = {"timesteps": steps, "mean_over_limit_pct": score, "model": path.name, "env": self.env_id}
+        elif len(c["timesteps"]) > 1 and c["timesteps"][-2] != c["best"]["timesteps"]:
+            self._remove(c["timesteps"][-2])
+        text = json.dumps(c, indent=1).replace("Infinity", "null")
+        (self.folder / "validation.json").write_text(text)
+
+    def _remove(self, steps: int) -> None:
+        for name in (f"model_{steps}_steps.zip", f"model_vecnormalize_{steps}_steps.pkl"):
+            (self.folder / name).unlink(missing_ok=True)
+
+
+def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | None = None) -> dict[str, Any]:
+    """Score the validation-chosen checkpoint of a run (``eval/model_N_steps.zip``, loadable with
+    ``agents.rl.load``) on the test set; writes ``RUN/test.json``."""
+    from .rl import load
+
+    out = Path(out)
+    val = json.loads((out / "eval" / "validation.json").read_text())
+    best = val["best"]
+    model = out / "eval" / best["model"]
+    res = evaluate_cases(load(model), (cases or TEST)[:limit], best.get("env", ENV_ID))
+    res.update({"checkpoint": f"eval/{best['model']}", "timesteps": best["timesteps"]})
+    (out / "test.json").write_text(json.dumps(res, indent=1))
+    return res

@@ -1,0 +1,71 @@
+"""The aggregation of training runs (IQM, stratified bootstrap CI, learning curves) on synthetic runs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.aggregate import aggregate, curves, load_runs, score_matrix
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ["50 m/s dry", "70 m/s wet", "90 m/s change"]
+
+
+def _write_run(folder: Path, level: float, rng, steps=(1000, 2000, 3000)):
+    (folder / "eval").mkdir(parents=True)
+    test = {"scenarios": SCENARIOS,
+            "over_limit_pct": [[level + rng.normal(0, 0.1) for _ in range(3)] for _ in SCENARIOS]}
+    (folder / "test.json").write_text(json.dumps(test))
+    val = {"timesteps": list(steps), "scenarios": SCENARIOS,
+           "over_limit_pct": [[level + 10.0 / (k + 1) for _ in SCENARIOS] for k in range(len(steps))]}
+    (folder / "eval" / "validation.json").write_text(json.dumps(val))
+
+
+def test_iqm_and_ci_of_synthetic_runs(tmp_path):
+    rng = np.random.default_rng(0)
+    for i, level in enumerate([3.0, 3.2, 2.9, 3.1, 40.0]):          # one bad seed among five
+        _write_run(tmp_path / "a" / f"seed_{i}", level, rng)
+    for i, level in enumerate([8.0, 8.1, 7.9]):
+        _write_run(tmp_path / "b" / f"seed_{i}", level, rng)
+    groups = {"a": load_runs(sorted((tmp_path / "a").iterdir())), "b": load_runs(sorted((tmp_path / "b").iterdir()))}
+    m, labels = score_matrix(groups["a"])
+    assert m.shape == (5, 3) and labels == SCENARIOS
+    rows = {r["agent"]: r for r in aggregate(groups, reps=500)}
+    a, b = rows["a"], rows["b"]
+    assert 2.8 < a["iqm_over_limit_pct"] < 3.4            # the IQM discards the outlier seed; a mean would not
+    assert a["ci95"][0] <= a["iqm_over_limit_pct"] <= a["ci95"][1]
+    assert a["iqm_over_limit_pct"] < b["ci95"][0] and b["ci95"][1] - b["ci95"][0] < 1.0
+    assert a["worst_run_mean_pct"] > 39.0 and a["runs"] == 5
+    c = curves(groups, reps=200)
+    assert c["a"]["timesteps"] == [1000, 2000, 3000]
+    assert c["a"]["iqm"][0] > c["a"]["iqm"][-1]            # the synthetic curves improve
+
+
+def test_aggregate_command_writes_table_json_and_curves(tmp_path):
+    rng = np.random.default_rng(1)
+    for i in range(3):
+        _write_run(tmp_path / "runs" / f"seed_{i}", 5.0 + i, rng)
+    res = subprocess.run([sys.executable, "-m", "agents.aggregate", f"x={tmp_path}/runs/seed_*", "--out",
+                          str(tmp_path / "out"), "--reps", "300"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "IQM over limit %" in res.stdout and "x" in res.stdout
+    data = json.loads((tmp_path / "out" / "aggregate.json").read_text())
+    assert data["rows"][0]["runs"] == 3
+    assert (tmp_path / "out" / "learning_curves.png").stat().st_size > 2000
+    bad = subprocess.run([sys.executable, "-m", "agents.aggregate", f"y={tmp_path}/nothing*"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "no run folder matches" in bad.stderr
+
+
+def test_a_run_without_a_stop_scores_worst_not_nan(tmp_path):
+    rng = np.random.default_rng(2)
+    for i in range(4):
+        _write_run(tmp_path / f"seed_{i}", 4.0, rng)
+    t = json.loads((tmp_path / "seed_3" / "test.json").read_text())
+    t["over_limit_pct"][0][0] = None
+    (tmp_path / "seed_3" / "test.json").write_text(json.dumps(t))
+    row = aggregate({"a": load_runs(sorted(tmp_path.iterdir()))}, reps=300)[0]
+    assert np.isfinite(row["iqm_over_limit_pct"]) and row["iqm_over_limit_pct"] == pytest.approx(4.0, abs=0.5)
