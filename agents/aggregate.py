@@ -141,13 +141,17 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agents.aggregate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("groups", nargs="+", metavar="NAME=GLOB", help="an agent's name and its run folders (a glob)")
     p.add_argument("--out", type=Path, default=Path("results") / "aggregate")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default 2000)")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     groups = {}
     for item in args.groups:
         if "=" not in item:

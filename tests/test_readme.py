@@ -59,6 +59,10 @@ def test_every_command_line_parses():
             evaluate.check_args(evaluate.parse_args(args[2:]))
         elif args[1:3] == ["-m", "brake_env.studies"]:
             build_parser().parse_args(args[3:])
+        elif args[1:3] == ["-m", "agents.aggregate"]:
+            from agents.aggregate import build_parser as aggregate_parser
+
+            aggregate_parser().parse_args(args[3:])
         elif args[1].startswith("benchmarks/"):
             assert (ROOT / args[1]).exists(), line
         else:
