@@ -83,7 +83,28 @@ def optimal_constant_torque(scenario, tolerance_nm: float = 10.0, high_nm: float
     (``$HSBRAKE_CACHE`` or ``~/.cache/hsbrake``) by the scenario's hash.
     """
     key = f"{scenario_key(scenario)}:{tolerance_nm:g}:{high_nm:g}"
-    path = _cache_dir() / "optimal_constant_torque.json"
+    k = max(2, max_threads()) if points is None else int(points)
+    if k < 1:
+        raise ValueError(f"points = {points!r} is outside the allowed range [1, inf)")
+
+    def search() -> float:
+        lo, hi = 0.0, float(high_nm)
+        if not lock_flags(scenario, [hi])[0]:
+            return hi
+        while hi - lo > tolerance_nm:
+            trial = lo + (hi - lo) * np.arange(1, k + 1) / (k + 1)
+            flags = lock_flags(scenario, trial)
+            first = int(np.argmax(flags)) if flags.any() else k
+            lo = trial[first - 1] if first > 0 else lo
+            hi = trial[first] if first < k else hi
+        return float(lo)
+
+    return _disk_cached("optimal_constant_torque.json", key, search, use_cache)
+
+
+def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float:
+    """``compute()``, kept on disk under ``key`` in ``$HSBRAKE_CACHE/filename`` (a JSON object)."""
+    path = _cache_dir() / filename
     cache: dict[str, float] = {}
     if use_cache and path.exists():
         try:
@@ -92,27 +113,14 @@ def optimal_constant_torque(scenario, tolerance_nm: float = 10.0, high_nm: float
             cache = {}
         if key in cache:
             return float(cache[key])
-    k = max(2, max_threads()) if points is None else int(points)
-    if k < 1:
-        raise ValueError(f"points = {points!r} is outside the allowed range [1, inf)")
-    lo, hi = 0.0, float(high_nm)
-    if not lock_flags(scenario, [hi])[0]:
-        best = hi
-    else:
-        while hi - lo > tolerance_nm:
-            trial = lo + (hi - lo) * np.arange(1, k + 1) / (k + 1)
-            flags = lock_flags(scenario, trial)
-            first = int(np.argmax(flags)) if flags.any() else k
-            lo = trial[first - 1] if first > 0 else lo
-            hi = trial[first] if first < k else hi
-        best = float(lo)
+    value = float(compute())
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
-        cache[key] = best
-        tmp = path.with_suffix(".tmp")
+        cache[key] = value
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(json.dumps(cache, indent=0))
         tmp.replace(path)
-    return best
+    return value
 
 
 class OptimalConstantTorque(Controller):
@@ -319,36 +327,23 @@ def best_creep_target(env, lo: float = 0.004, hi: float = 0.12, points: int = 8,
     u = env.unwrapped if hasattr(env, "unwrapped") else env
     key = (f"creep:{scenario_key(u.simulator.scenario)}:{u.control_interval_s:g}:{u.max_torque_nm:g}:"
            f"{u.observe_train_speed}:{lo:g}:{hi:g}:{points}:{rounds}")
-    path = _cache_dir() / "creep_oracle.json"
-    cache: dict[str, float] = {}
-    if use_cache and path.exists():
-        try:
-            cache = json.loads(path.read_text())
-        except (OSError, ValueError):
-            cache = {}
-        if key in cache:
-            return float(cache[key])
-    grid = np.geomspace(lo, hi, points)
-    best_t, best_d = None, np.inf
-    for _ in range(rounds):
-        dist, locked = creep_target_distances(kwargs, grid)
-        score = np.where(locked > 0.0, np.inf, dist)
-        k = int(np.argmin(score))
-        if score[k] < best_d:
-            best_t, best_d = float(grid[k]), float(score[k])
-        if not np.isfinite(score[k]):
-            break
-        ratio = grid[1] / grid[0]
-        grid = np.geomspace(grid[k] / ratio, grid[k] * ratio, points)
-    if best_t is None:
-        best_t = float(lo)                                  # every target locked: the gentlest one
-    if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        cache[key] = best_t
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(cache, indent=0))
-        tmp.replace(path)
-    return best_t
+
+    def search() -> float:
+        grid = np.geomspace(lo, hi, points)
+        best_t, best_d = None, np.inf
+        for _ in range(rounds):
+            dist, locked = creep_target_distances(kwargs, grid)
+            score = np.where(locked > 0.0, np.inf, dist)
+            k = int(np.argmin(score))
+            if score[k] < best_d:
+                best_t, best_d = float(grid[k]), float(score[k])
+            if not np.isfinite(score[k]):
+                break
+            ratio = grid[1] / grid[0]
+            grid = np.geomspace(grid[k] / ratio, grid[k] * ratio, points)
+        return float(lo) if best_t is None else best_t        # every target locked: the gentlest one
+
+    return _disk_cached("creep_oracle.json", key, search, use_cache)
 
 
 class CreepOracle(SlipPI):
