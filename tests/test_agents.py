@@ -303,3 +303,13 @@ def test_seeds_side_by_side_with_the_protocol_then_aggregate(tmp_path):
     agg = subprocess.run([sys.executable, "-m", "agents.aggregate", f"tiny={out}/seed_*", "--out", str(tmp_path / "agg"),
                           "--reps", "200"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert agg.returncode == 0 and "tiny" in agg.stdout
+
+
+def test_every_registered_id_has_hyperparameters_for_both_algorithms():
+    sys.path.insert(0, str(ROOT))
+    import train
+
+    for env_id in ("HSBrake-v0", "HSBrakeRandom-v0", "HSBrakeFast-v0"):
+        for algo in ("ppo", "sac"):
+            cfg = train.load_config(train.DEFAULT_CONFIG, env_id, algo, [])
+            assert cfg["vec_env"] == "batched" and cfg["n_envs"] >= 1

@@ -230,3 +230,12 @@ def test_reset_with_a_new_scenario_reuses_the_model_and_matches_a_fresh_simulato
     assert np.array_equal(sim.wheel_speed_rad_s, fresh.wheel_speed_rad_s)
     assert np.array_equal(sim.contact_force_n, fresh.contact_force_n)
     assert sim.summary()["travel_m"] == fresh.summary()["travel_m"]
+
+
+def test_a_wet_wheel_that_slides_most_of_the_stop_counts_as_sliding():
+    # 70 m/s wet, 6.7 kN m: wheels 2 and 4 lock for about 35 s of a 44 s stop, and re-adhere at
+    # 3.1-3.7 m/s, above the cut-off: they slide (docs/physics.md section 4)
+    r = brake_env.simulate_braking(6.7e3, rail="wet", track="rigid", irregularity="smooth")
+    assert r.lock_time_s[1] is not None and r.lock_time_s[3] is not None
+    assert r.locked_duration_s[1] > 20.0 and r.locked_duration_s[3] > 20.0
+    assert r.lock_time_s[0] is None and r.lock_time_s[2] is None

@@ -268,3 +268,33 @@ def test_the_time_limit_fits_the_scenario_and_truncation_ends_the_episode():
         env.step(env.action_space.sample())
     with pytest.raises(ValueError, match="max_episode_s"):
         gym.make("HSBrakeFast-v0", max_episode_s=-1.0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"rail": 3}, "rail = 3"), ({"rail": None}, "rail = None"), ({"irregularity": 7}, "irregularity = 7"),
+    ({"wet_start_m": 5}, "wet_start_m = 5"), ({"observe_train_speed": "no"}, "observe_train_speed"),
+    ({"simulator_options": {"control_interval_s": 0.05}}, "simulator_options has"),
+    ({"control_interval_s": 0.0003}, "not a whole number of time steps"),
+    ({"simulator_options": {"time_step_s": 5e-3}}, "time_step_s"),
+])
+def test_bad_env_arguments_are_clear_errors_naming_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("HSBrakeFast-v0", **kwargs)
+
+
+def test_actions_complex_huge_and_nan():
+    env = gym.make("HSBrakeFast-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="dtype complex"):
+        env.step(np.array([1j, 0, 0, 0]))
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        env.step(np.array([np.nan, 0, 0, 0]))
+    env.step(np.array([1e308, 1e308, 0.0, 0.0]))          # finite: clipped to the range, as documented
+    assert env.unwrapped.simulator.commanded_torque_nm.tolist() == [25e3, 25e3, 12.5e3, 12.5e3]
+
+
+def test_simulator_refuses_time_steps_that_give_no_physical_answer():
+    with pytest.raises(ValueError, match="time_step_s"):
+        brake_env.simulate_braking(11e3, time_step_s=5e-3)
+    with pytest.raises(ValueError, match="control_interval_s"):
+        brake_env.simulate_braking(11e3, control_interval_s=3e-4)
