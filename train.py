@@ -211,7 +211,8 @@ def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[t
         raise SystemExit("train.py: --ray needs Ray: pip install -e '.[ray]'") from None
     try:
         if address == "local":
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                         _node_ip_address="127.0.0.1")      # a private instance listens on loopback only
         else:
             ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
                      runtime_env={"working_dir": str(ROOT), "excludes": ["runs", "results", ".git"]})

@@ -18,7 +18,8 @@ def run_on_ray(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], address:
     if not ray.is_initialized():
         try:
             if address == "local":
-                ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+                ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                         _node_ip_address="127.0.0.1")      # a private instance listens on loopback only
             else:
                 ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
         except Exception as err:        # ConnectionError, AuthenticationError, ...: one line, naming the argument
