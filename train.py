@@ -27,7 +27,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent
 DEFAULT_CONFIG = ROOT / "agents" / "hyperparams.yml"
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "learned")    # learned: PPO choosing creep targets over the fixed inner loop
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -294,10 +294,10 @@ def main(argv: list[str] | None = None) -> int:
     initial_action = cfg.pop("initial_action", None)
     pretrain_cfg = cfg.pop("pretrain", None)
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
-                "num_threads"):
+                "num_threads", "action"):
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
-    algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
+    algo_cls = {"ppo": PPO, "sac": SAC, "learned": PPO}[args.algo]
     if resume:
         model = algo_cls.load(resume[0], env=env, device=args.device)
         done = resume[2]

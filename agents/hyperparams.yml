@@ -1,7 +1,39 @@
 # Hyperparameters keyed by env id, then algorithm (RL Baselines3 Zoo style).
 # env_kwargs: the training distribution (passed to gymnasium.make); eval_env_kwargs: the periodic
 # evaluation's scenario (default: the env id's own). policy_kwargs may name activation_fn as a string.
+# learned: PPO choosing per-wheel creep targets every control step for the fixed PI loop of slip-pi
+# (agents/creep_control.py); it starts at slip-pi's 2 % (initial_action), and learns from the reward alone
+_learned: &learned
+  action: creep_target
+  features: creep
+  env_kwargs:
+    initial_speed_mps: [50.0, 90.0]
+    rail: [dry, wet, change]
+    irregularity: [sinusoid, random]
+  n_envs: 32
+  vec_env: batched
+  normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}
+  policy: MlpPolicy
+  n_steps: 64
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0, activation_fn: tanh}
+  initial_action: -0.6667
+  shaping: {deceleration_mps2: 2.5}
+  terminate_on_lock: 0.3
+  protocol: {eval_freq: 150000}
+  eval_freq: 1000000000
+  n_eval_episodes: 1
+  checkpoint_freq: 100000
+
 HSBrake-v0:
+  learned: *learned
   ppo:
     # PPO warm-started by behaviour cloning of the slip controller, then trained on the reward
     # (docs/agents.md: PPO from scratch settles at the optimal constant torque).
@@ -54,6 +86,9 @@ HSBrake-v0:
     n_eval_episodes: 2
     checkpoint_freq: 25000
 HSBrakeFast-v0:
+  learned:
+    <<: *learned
+    env_kwargs: {initial_speed_mps: [50.0, 90.0], rail: [dry, wet, change]}
   ppo:
     features: creep
     env_kwargs: {initial_speed_mps: [50.0, 90.0], rail: [dry, wet, change]}
@@ -92,6 +127,9 @@ HSBrakeFast-v0:
     n_eval_episodes: 2
     checkpoint_freq: 25000
 HSBrakeRandom-v0:
+  learned:
+    <<: *learned
+    env_kwargs: {}
   # the id's own distribution (50-90 m/s; dry, wet or a sudden change; random track profile):
   # the HSBrake-v0 recipes without their env_kwargs
   ppo:

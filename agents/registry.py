@@ -58,7 +58,7 @@ def make_agent(name: str) -> Agent:
         return agent
     path = Path(name)
     if path.exists() or "/" in name or name.endswith(".zip"):
-        from .rl import RLAgent
+        from .rl import load
 
-        return RLAgent(path)          # a missing path raises FileNotFoundError naming it
+        return load(path)             # a missing path raises FileNotFoundError naming it
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")

@@ -39,11 +39,17 @@ def _resolve(path: Path, which: str) -> tuple[Path, Path, Path | None]:
     return model, run, (norm if norm.exists() else None)
 
 
-def load(path: str | Path, which: str = "model") -> "RLAgent":
+def load(path: str | Path, which: str = "model"):
     """Any model a training run wrote, as an agent with ``predict()``: a run folder (its final
     model), a checkpoint, or ``eval/best_model.zip``; with its run's feature transform and the
-    observation normalisation saved beside it (see :class:`RLAgent`)."""
-    return RLAgent(path, which)
+    observation normalisation saved beside it (see :class:`RLAgent`). A run whose policy sets creep
+    targets (``action: creep_target``) comes with its inner loop, so the agent speaks torques."""
+    agent = RLAgent(path, which)
+    if agent.action == "creep_target":
+        from .creep_control import CreepTargetAgent
+
+        return CreepTargetAgent(agent)
+    return agent
 
 
 class RLAgent(Agent):
@@ -64,10 +70,11 @@ class RLAgent(Agent):
         cfg = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else {}
         hyper = cfg.get("hyperparameters") or {}
         self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
-        if self.algo not in ("ppo", "sac"):
-            raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo' or 'sac'")
+        if self.algo not in ("ppo", "sac", "learned"):
+            raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
         self.features = hyper.get("features")
-        self.model = {"ppo": PPO, "sac": SAC}[self.algo].load(model_path, device="cpu")
+        self.action = hyper.get("action", "torque")
+        self.model = {"ppo": PPO, "sac": SAC, "learned": PPO}[self.algo].load(model_path, device="cpu")
         self.obs_rms = None
         if norm_path is not None:
             with norm_path.open("rb") as fh:

@@ -14,6 +14,7 @@ from brake_env.kernels import max_threads
 from brake_env.layout import W_LOCKED_TIME
 
 from .base import Controller
+from .creep_control import INITIAL_TORQUE_NM, creep_pi_torques
 
 __all__ = ["ConstantTorque", "OptimalConstantTorque", "WheelSlideProtection", "SlipPI", "CreepOracle",
            "optimal_constant_torque", "lock_flags", "best_creep_target", "creep_target_distances"]
@@ -251,19 +252,10 @@ class SlipPI(Controller):
             fastest = float(speed.max())
             m["v_ref"] = fastest if m["v_ref"] is None else max(fastest, m["v_ref"] - self.reference_decel * self.dt)
             v = m["v_ref"]
-        v_eff = max(v, 1.0)
-        creep = (v - speed) / v_eff
-        err = m.get("target", self.target) - creep
-        schedule = v_eff / 70.0
         if m["integral"] is None:
-            m["integral"] = np.full(4, 8e3)     # start from a moderate torque
-        torque = m["integral"] + self.kp * schedule * err
-        # anti-windup: integrate only while the output is not saturated in the direction of the error
-        sat_hi = (torque >= self.max_torque_nm) & (err > 0)
-        sat_lo = (torque <= 0.0) & (err < 0)
-        grow = ~(sat_hi | sat_lo)
-        m["integral"] = np.where(grow, m["integral"] + self.ki * schedule * err * self.dt, m["integral"])
-        return np.clip(torque, 0.0, self.max_torque_nm)
+            m["integral"] = np.full(4, INITIAL_TORQUE_NM)     # start from a moderate torque
+        return creep_pi_torques(m.get("target", self.target), q["wheel_speed_rad_s"], np.asarray(v), m["integral"],
+                                self.rw, self.dt, self.max_torque_nm, self.kp, self.ki)
 
 
 # ---------------------------------------------------------------- the creep oracle

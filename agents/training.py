@@ -88,6 +88,13 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         cls = SubprocVecEnv if (vec == "subproc" and n > 1) else DummyVecEnv
         venv = make_vec_env(f"brake_env:{env_id}" if ":" not in env_id else env_id, n_envs=n, seed=seed,
                             env_kwargs=kwargs, vec_env_cls=cls)
+    action = cfg.get("action", "torque")
+    if action not in ("torque", "creep_target"):
+        raise ValueError(f"action = {action!r}: must be 'torque' or 'creep_target'")
+    if action == "creep_target":
+        from .creep_control import VecCreepTargets
+
+        venv = VecCreepTargets(venv)
     if features:
         venv = VecCreepFeatures(venv)
     norm = dict(cfg.get("normalize", {}))
