@@ -116,8 +116,12 @@ class HSBrakeEnv(gym.Env):
       it ranks stops exactly as the distance does; per step it pays ``v dt (a / a_ref - 1) / distance_scale_m``,
       i.e. it rewards decelerating harder than ``a_ref`` at once. (The discounted form ``gamma Phi(s') - Phi(s)``
       would add ``(1 - gamma) v^2 / (2 a_ref)`` per step: a reward for staying fast.)
-    - ``lock_termination = -lock_termination_penalty`` on the step at which a wheel locks above the lock
-      cut-off speed, with ``terminate_on_lock=True`` (off by default); the episode then terminates.
+    - ``lock_termination = -(lock_termination_penalty + v^2 / (2 lock_termination_deceleration_mps2) /
+      distance_scale_m)`` on the step at which a wheel locks above the lock cut-off speed, with
+      ``terminate_on_lock=True`` (off by default); the episode then terminates. The second part charges
+      the stop the termination cuts short at a sliding deceleration (default 1 m/s^2, below what any
+      clean continuation achieves), so ending an episode by a lock never pays: with a bare penalty of
+      0.3-1 km, locking at 85 m/s on wet rail was cheaper than braking the remaining 2 km.
 
     With the defaults, a stop in which no wheel locks or exceeds the creep allowance scores exactly
     ``-distance / distance_scale_m``: of two such stops the shorter always scores higher, and any
@@ -199,6 +203,7 @@ class HSBrakeEnv(gym.Env):
         shaping_deceleration_mps2: float = 0.0,
         terminate_on_lock: bool = False,
         lock_termination_penalty: float = 1.0,
+        lock_termination_deceleration_mps2: float = 1.0,
         max_episode_s: float | str | None = "auto",
         simulator_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
@@ -233,6 +238,9 @@ class HSBrakeEnv(gym.Env):
                             ("lock_termination_penalty", lock_termination_penalty)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} = {value!r} is outside the allowed range [0, inf)")
+        if not (math.isfinite(lock_termination_deceleration_mps2) and lock_termination_deceleration_mps2 > 0.0):
+            raise ValueError(f"lock_termination_deceleration_mps2 = {lock_termination_deceleration_mps2!r} is outside "
+                             "the allowed range (0, inf) m/s^2")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r}: must be one of {self.metadata['render_modes']}")
         self.control_interval_s = float(control_interval_s)
@@ -255,6 +263,7 @@ class HSBrakeEnv(gym.Env):
         self.shaping_deceleration_mps2 = float(shaping_deceleration_mps2)
         self.terminate_on_lock = bool(terminate_on_lock)
         self.lock_termination_penalty = float(lock_termination_penalty)
+        self.lock_termination_deceleration_mps2 = float(lock_termination_deceleration_mps2)
         self._term_names = (*self.weights, "shaping", "lock_termination")
         self.distance_scale_m = float(distance_scale_m)
         self.render_mode = render_mode
@@ -563,7 +572,11 @@ class HSBrakeEnv(gym.Env):
         if self.terminate_on_lock:
             cutoff = self._sim.scenario.numerics.lock_cutoff_speed_mps
             locked_early = ~stopped & (wh[:, W_LOCKED] == 1.0).any(axis=1) & (sc[:, S_V] > cutoff)
-            terms["lock_termination"][locked_early] = -self.lock_termination_penalty
+            # the stop the termination cuts short is charged at a sliding deceleration, so that ending
+            # an episode by locking a wheel never pays against braking on to the stop
+            v = np.maximum(sc[:, S_V], 0.0)
+            rest = v * v / (2.0 * self.lock_termination_deceleration_mps2) / self.distance_scale_m
+            terms["lock_termination"][locked_early] = -(self.lock_termination_penalty + rest[locked_early])
             terminated |= locked_early
         reward = np.zeros(len(envs))
         for value in terms.values():

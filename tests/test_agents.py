@@ -250,7 +250,8 @@ def test_shaping_is_discount_free_telescopes_and_terminate_on_lock():
         if term:
             break
     assert info.get("terminated_on_lock") and r < -1.0 and lock.unwrapped.simulator.speed_mps > 30.0
-    assert info["reward_terms"]["lock_termination"] == -1.0
+    v = lock.unwrapped.simulator.speed_mps
+    assert info["reward_terms"]["lock_termination"] == pytest.approx(-(1.0 + v * v / 2.0 / 1000.0), rel=1e-12)
     with pytest.raises(RuntimeError, match="reset"):
         lock.step(lock.action_space.sample())
 
@@ -313,3 +314,38 @@ def test_every_registered_id_has_hyperparameters_for_both_algorithms():
         for algo in ("ppo", "sac"):
             cfg = train.load_config(train.DEFAULT_CONFIG, env_id, algo, [])
             assert cfg["vec_env"] == "batched" and cfg["n_envs"] >= 1
+
+
+def test_creep_targets_at_two_percent_are_exactly_slip_pi():
+    from agents.creep_control import CreepTargetAgent
+
+    class Fixed:                                  # a "policy" that always asks for 2 % on every wheel
+        name = "fixed"
+
+        def bind(self, env):
+            return self
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            n = np.atleast_2d(obs).shape[0]
+            return np.full((n, 4), 2 * 0.02 / 0.12 - 1.0), None
+
+    env = gym.make("HSBrakeFast-v0", initial_speed_mps=40.0, rail="wet")
+    a = run_episode(env, CreepTargetAgent(Fixed()), seed=0)
+    b = run_episode(env, SlipPI(), seed=0)
+    assert a.braking_distance_m == pytest.approx(b.braking_distance_m, rel=1e-9)
+
+
+def test_learned_recipe_trains_end_to_end_and_reloads_as_a_torque_agent(tmp_path):
+    out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
+                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "checkpoint_freq=256")
+    assert "trained learned" in stdout
+    from agents.creep_control import CreepTargetAgent
+    from agents.rl import load
+
+    agent = load(out)
+    assert isinstance(agent, CreepTargetAgent)
+    env = gym.make("HSBrakeFast-v0")
+    obs, _ = env.reset(seed=0)
+    a1, s1 = agent.bind(env).predict(obs)
+    a2, _ = load(out).bind(env).predict(obs)
+    assert a1.shape == (4,) and np.array_equal(a1, a2) and env.action_space.contains(a1)
