@@ -23,11 +23,12 @@ _learned: &learned
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0, activation_fn: tanh}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
   initial_action: -0.6667
   shaping: {deceleration_mps2: 2.5}
-  terminate_on_lock: 0.3
-  protocol: {eval_freq: 150000}
+  # no terminate_on_lock: under exploration noise a termination that can never pay makes releasing the
+  # trailing wheels the optimum (docs/agents.md, learned-a/-b); the env's own lock term penalises locks
+  protocol: {eval_freq: 50000}
   eval_freq: 1000000000
   n_eval_episodes: 1
   checkpoint_freq: 100000
