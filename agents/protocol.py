@@ -128,3 +128,36 @@ def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | 
     res.update({"checkpoint": f"eval/{best['model']}", "timesteps": best["timesteps"]})
     (out / "test.json").write_text(json.dumps(res, indent=1))
     return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.protocol AGENT --out DIR``: score any agent of evaluate.py (a baseline, or a
+    run folder) on the test set into ``DIR/test.json``, so that ``agents.aggregate`` can set it beside
+    the learned runs (a deterministic baseline is one run)."""
+    import argparse
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m agents.protocol", description=main.__doc__)
+    p.add_argument("agent", help="an agent name of evaluate.py or a run folder")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    from .registry import make_agent
+
+    try:
+        agent = make_agent(args.agent)
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"python -m agents.protocol: {args.agent}: {err}") from None
+    res = evaluate_cases(agent, TEST)
+    res.update({"agent": args.agent})
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "test.json").write_text(json.dumps(res, indent=1))
+    vals = [np.inf if v is None else v for eps in res["over_limit_pct"] for v in eps]
+    print(f"{args.agent}: {len(vals)} test episodes, mean distance over the adhesion limit {np.mean(vals):+.2f} %; "
+          f"{args.out / 'test.json'}", file=sys.stdout)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -8,12 +8,28 @@ from .base import Agent
 from .rule_based import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
 
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "ppo-hsbrake"
+LEARNED_RUNS = Path(__file__).resolve().parent / "policies" / "learned"
+
+
+def learned_checkpoint() -> Path:
+    """The shipped ``learned`` agent: of the committed seeds in agents/policies/learned, the checkpoint
+    with the best validation score (the protocol's choice; the test set plays no part in it)."""
+    import json
+
+    best = None
+    for val in sorted(LEARNED_RUNS.glob("seed_*/eval/validation.json")):
+        b = json.loads(val.read_text())["best"]
+        if best is None or b["mean_over_limit_pct"] < best[0]:
+            best = (b["mean_over_limit_pct"], val.parent / b["model"])
+    if best is None:
+        raise FileNotFoundError(f"no learned runs in {LEARNED_RUNS}")
+    return best[1]
 NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle",
-         "ppo (the shipped policy)",
+         "ppo (the shipped policy)", "learned (creep targets over the PI loop)",
          "PATH (a run folder or model .zip)")
 
 
-RULE_BASED = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "shipped")
+RULE_BASED = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "shipped", "learned")
 
 
 def check_agent_name(name: str) -> None:
@@ -50,6 +66,12 @@ def make_agent(name: str) -> Agent:
         return SlipPI()
     if name == "creep-oracle":
         return CreepOracle()
+    if name == "learned":
+        from .rl import load
+
+        agent = load(learned_checkpoint())
+        agent.name = "learned"
+        return agent
     if name in ("ppo", "shipped"):
         from .rl import RLAgent
 
