@@ -349,3 +349,12 @@ def test_learned_recipe_trains_end_to_end_and_reloads_as_a_torque_agent(tmp_path
     a1, s1 = agent.bind(env).predict(obs)
     a2, _ = load(out).bind(env).predict(obs)
     assert a1.shape == (4,) and np.array_equal(a1, a2) and env.action_space.contains(a1)
+
+
+def test_the_shipped_learned_agent_loads_by_name_and_speaks_torques():
+    from agents.registry import learned_checkpoint, make_agent
+
+    assert learned_checkpoint().exists()
+    env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0)
+    r = run_episode(env, make_agent("learned"), seed=0)
+    assert r.agent == "learned" and r.stopped and max(r.locked_duration_s) == 0.0
