@@ -95,7 +95,7 @@ class CreepTargetAgent:
         return self
 
     def on_reset(self, env: Any, info: dict[str, Any]) -> None:
-        pass
+        """Nothing to prepare: the loop's state lives in ``state`` and restarts at ``episode_start``."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         if self.env is None:

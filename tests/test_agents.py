@@ -358,3 +358,17 @@ def test_the_shipped_learned_agent_loads_by_name_and_speaks_torques():
     env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0)
     r = run_episode(env, make_agent("learned"), seed=0)
     assert r.agent == "learned" and r.stopped and max(r.locked_duration_s) == 0.0
+
+
+def test_train_ray_connection_failure_is_one_line(monkeypatch):
+    ray = pytest.importorskip("ray")
+    sys.path.insert(0, str(ROOT))
+    import train
+
+    def refuse(*args, **kwargs):
+        raise ConnectionError("could not reach the head\ntraceback follows")
+
+    monkeypatch.setattr(ray, "init", refuse)
+    with pytest.raises(SystemExit) as err:
+        train._run_on_ray([["true"]], "ray://head:10001", "1")
+    assert str(err.value).startswith("train.py: --ray ray://head:10001: cannot connect") and "\n" not in str(err.value)

@@ -131,3 +131,23 @@ def test_ray_runner_gives_the_local_results():
     assert not ray.is_initialized()        # the runner stopped the instance it started
     for a, b in zip(local, remote):
         assert a["braking_time_s"] == b["braking_time_s"] and a["lock_time_s"] == b["lock_time_s"]
+
+
+def test_ray_connection_failures_are_one_line_errors_naming_the_address(monkeypatch):
+    # without touching the network: Ray's own connection errors, raised by a stand-in for ray.init
+    ray = pytest.importorskip("ray")
+    from brake_env.studies.ray_backend import run_on_ray
+
+    class AuthenticationError(Exception):
+        pass
+
+    def refuse(*args, **kwargs):
+        raise AuthenticationError("Authentication failed: the token does not match\nmore detail")
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", refuse)
+    with pytest.raises(SystemExit) as err:
+        run_on_ray(dict, [{}], "ray://head:10001")
+    message = str(err.value)
+    assert message.startswith("--ray ray://head:10001: cannot connect") and "AuthenticationError" in message
+    assert "\n" not in message
