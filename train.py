@@ -205,21 +205,10 @@ def run_seeds(args: argparse.Namespace, argv: list[str]) -> int:
 
 
 def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[tuple[int, str]]:
-    try:
-        import ray
-    except ImportError:
-        raise SystemExit("train.py: --ray needs Ray: pip install -e '.[ray]'") from None
-    try:
-        if address == "local":
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
-                         _node_ip_address="127.0.0.1")      # a private instance listens on loopback only
-        else:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
-                     runtime_env={"working_dir": str(ROOT), "excludes": ["runs", "results", ".git"]})
-    except Exception as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise SystemExit(f"train.py: --ray {address}: cannot connect to a Ray cluster there "
-                         f"({type(err).__name__}: {first})") from None
+    from brake_env.studies.ray_backend import connect
+
+    ray, started = connect(address, prefix="train.py: ",
+                           runtime_env={"working_dir": str(ROOT), "excludes": ["runs", "results", ".git"]})
 
     @ray.remote(num_cpus=int(threads))
     def run(cmd: list[str]) -> tuple[int, str]:
@@ -234,7 +223,8 @@ def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[t
     try:
         return ray.get([run.remote(c) for c in commands])
     finally:
-        ray.shutdown()
+        if started:
+            ray.shutdown()
 
 
 def main(argv: list[str] | None = None) -> int:

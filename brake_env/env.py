@@ -14,12 +14,12 @@ from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_ad
 from .layout import S_A, S_S, S_STOP_S, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
 
-__all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_info", "unbatch_infos"]
+__all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_infos"]
 
 
 def unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
-    """Every entry of batched infos at once: ``[unbatch_info(infos, i) for i in range(n)]``, column by
-    column (for SB3's list of per-env info dicts)."""
+    """Batched infos (arrays with a leading axis of n) -> one info dict per entry: 0-d values as Python
+    floats and bools, rows as arrays, nested dicts alike, ``_key`` masks dropped; built column by column."""
     cols: dict[str, Any] = {}
     for key, value in infos.items():
         if key[:1] == "_":
@@ -32,20 +32,6 @@ def unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
             cols[key] = list(value)
     return [{key: col[i] for key, col in cols.items()} for i in range(n)]
 
-
-def unbatch_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
-    """Entry i of batched infos as one env's info: 0-d values as Python floats and bools, rows as
-    arrays, nested dicts alike; ``_key`` masks dropped."""
-    out: dict[str, Any] = {}
-    for key, value in infos.items():
-        if key[:1] == "_":
-            continue
-        if isinstance(value, dict):
-            out[key] = unbatch_info(value, i)
-        else:
-            item = value[i]
-            out[key] = item.item() if isinstance(item, np.generic) else item
-    return out
 
 RAIL_CHOICES = ("dry", "wet", "change")
 # simulator options the env sets from its own arguments (a value in simulator_options would be overridden)
@@ -514,7 +500,7 @@ class HSBrakeEnv(gym.Env):
         sim.advance_steps(command, self._steps_per_control)
         obs, reward, terminated, truncated, infos, extras = self._finish_steps([self], sim.wh[None], sim.sc[None],
                                                                                command[None], before)
-        info = unbatch_info(infos, 0)
+        info = unbatch_infos(infos, 1)[0]
         if extras[0]:
             info.update(extras[0])
         if self.render_mode == "human":
@@ -627,7 +613,7 @@ class HSBrakeEnv(gym.Env):
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         batched = {k: np.array([v]) for k, v in terms.items()}
-        return unbatch_info(self._infos(self._sim.wh[None], self._sim.sc[None], batched), 0)
+        return unbatch_infos(self._infos(self._sim.wh[None], self._sim.sc[None], batched), 1)[0]
 
     def braking_summary(self) -> dict[str, Any]:
         """The BrakingResult summary of the episode so far, with the episode's scenario."""

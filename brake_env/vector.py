@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 import copy
 
 from .batch import BatchSimulator
-from .env import HSBrakeEnv, unbatch_info
+from .env import HSBrakeEnv, unbatch_infos
 from .simulator import Simulator, _cached_initial
 
 __all__ = ["HSBrakeVectorEnv", "stack_infos", "with_masks"]
@@ -182,10 +182,9 @@ class HSBrakeVectorEnv(VectorEnv):
                 infos.update(stack_infos(extras_r))
         else:
             per_env: list[dict[str, Any] | None] = [None] * n
-            for j, i in enumerate(run):
-                info = unbatch_info(infos_r, j)
-                if extras_r[j]:
-                    info.update(extras_r[j])
+            for i, info, extra in zip(run, unbatch_infos(infos_r, len(run)), extras_r):
+                if extra:
+                    info.update(extra)
                 if same_step and ended[i]:
                     final_obs = obs[i].copy()
                     obs[i], reset_info = self._reset_env(i)
@@ -266,14 +265,10 @@ class HSBrakeVectorEnv(VectorEnv):
         for i in indices:
             env = self.envs[i]
             rng = seeding.np_random(seeds[i])[0] if seeds[i] is not None else copy.deepcopy(env.np_random)
-            scenario, _ = env._draw_scenario(rng, dict(options or {}))
-            if (scenario == env.simulator.scenario or _cached_initial(scenario) is not None
-                    or any(scenario == other for other in scheduled)):
-                continue
-            self._shadow_left[i] = self._shadows[i].begin_run_in(scenario)
-            self._shadow_scenario[i] = scenario
-            scheduled.append(scenario)
-            mask[self.num_envs + i] = True
+            scenario = self._start_shadow(i, rng, dict(options or {}), scheduled)
+            if scenario is not None:
+                scheduled.append(scenario)
+                mask[self.num_envs + i] = True
         if mask.any():
             steps = int(self._shadow_left[np.flatnonzero(mask[self.num_envs:])].min())
             self.batch.advance_steps(np.zeros((self.batch.size, 4)), steps, mask=mask)
@@ -283,12 +278,20 @@ class HSBrakeVectorEnv(VectorEnv):
 
     def _predict(self, i: int) -> None:
         """Start the run-in of env i's next episode (autoreset: no seed, no options) in its shadow."""
+        self._start_shadow(i, copy.deepcopy(self.envs[i].np_random), {})
+
+    def _start_shadow(self, i: int, rng: Any, options: dict[str, Any], scheduled: Sequence[Any] = ()) -> Any:
+        """Draw env i's next scenario from ``rng`` as its reset will, and start its run-in in shadow i;
+        the scenario, or None when the reset will find its state anyway (the current scenario, a cached
+        one, or one already ``scheduled``)."""
         env = self.envs[i]
-        scenario, _ = env._draw_scenario(copy.deepcopy(env.np_random), {})
-        if scenario == env.simulator.scenario or _cached_initial(scenario) is not None:
-            return                                   # the reset will find its state cached
+        scenario, _ = env._draw_scenario(rng, options)
+        if (scenario == env.simulator.scenario or _cached_initial(scenario) is not None
+                or any(scenario == other for other in scheduled)):
+            return None
         self._shadow_left[i] = self._shadows[i].begin_run_in(scenario)
         self._shadow_scenario[i] = scenario
+        return scenario
 
     def _finish_shadow(self, i: int) -> None:
         """Complete shadow i's run-in (the few steps a control interval does not divide, or all of
