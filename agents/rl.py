@@ -43,12 +43,17 @@ def load(path: str | Path, which: str = "model"):
     """Any model a training run wrote, as an agent with ``predict()``: a run folder (its final
     model), a checkpoint, or ``eval/best_model.zip``; with its run's feature transform and the
     observation normalisation saved beside it (see :class:`RLAgent`). A run whose policy sets creep
-    targets (``action: creep_target``) comes with its inner loop, so the agent speaks torques."""
+    targets (``action: creep_target``) comes with its inner loop, and one whose policy sets the torques'
+    rate (``action: torque_rate``) with its integrator, so that every agent speaks torques."""
     agent = RLAgent(path, which)
     if agent.action == "creep_target":
         from .creep_control import CreepTargetAgent
 
         return CreepTargetAgent(agent)
+    if agent.action == "torque_rate":
+        from .torque_rate import TorqueRateAgent, rate_settings
+
+        return TorqueRateAgent(agent, *rate_settings(agent.hyper.get("torque_rate")))
     return agent
 
 
@@ -73,6 +78,7 @@ class RLAgent(Agent):
         if self.algo not in ("ppo", "sac", "learned"):
             raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
         self.features = hyper.get("features")
+        self.hyper = hyper
         self.action = hyper.get("action", "torque")
         self.model = {"ppo": PPO, "sac": SAC, "learned": PPO}[self.algo].load(model_path, device="cpu")
         self.obs_rms = None

@@ -42,6 +42,10 @@ def policy_kwargs_from(raw: dict[str, Any]) -> dict[str, Any]:
 
 VEC_ENVS = ("batched", "dummy", "subproc")
 
+# the policy's action: the four torques (the env's own action), their bounded rate of change
+# (agents.torque_rate), or creep targets for the fixed PI loop (agents.creep_control)
+ACTIONS = ("torque", "torque_rate", "creep_target")
+
 
 def training_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """The env keywords of the training distribution: ``env_kwargs`` plus the training-only reward
@@ -89,12 +93,16 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         venv = make_vec_env(f"brake_env:{env_id}" if ":" not in env_id else env_id, n_envs=n, seed=seed,
                             env_kwargs=kwargs, vec_env_cls=cls)
     action = cfg.get("action", "torque")
-    if action not in ("torque", "creep_target"):
-        raise ValueError(f"action = {action!r}: must be 'torque' or 'creep_target'")
+    if action not in ACTIONS:
+        raise ValueError(f"action = {action!r}: must be one of {ACTIONS}")
     if action == "creep_target":
         from .creep_control import VecCreepTargets
 
         venv = VecCreepTargets(venv)
+    elif action == "torque_rate":
+        from .torque_rate import VecTorqueRate, rate_settings
+
+        venv = VecTorqueRate(venv, *rate_settings(cfg.get("torque_rate")))
     if features:
         venv = VecCreepFeatures(venv)
     norm = dict(cfg.get("normalize", {}))

@@ -372,3 +372,50 @@ def test_train_ray_connection_failure_is_one_line(monkeypatch):
     with pytest.raises(SystemExit) as err:
         train._run_on_ray([["true"]], "ray://head:10001", "1")
     assert str(err.value).startswith("train.py: --ray ray://head:10001: cannot connect") and "\n" not in str(err.value)
+
+
+def test_rate_commands_integrate_the_action_within_the_torque_range():
+    from agents.torque_rate import rate_commands, rate_settings
+
+    cmd = np.array([[5e3, 5e3, 24.9e3, 100.0]])
+    env_action = rate_commands(np.array([[1.0, -0.5, 1.0, -3.0]]), cmd, 40e3, 0.01, 25e3)
+    assert np.allclose(cmd, [[5.4e3, 4.8e3, 25e3, 0.0]])            # +400, -200, capped, clipped action, floor
+    assert np.allclose(env_action, 2 * cmd / 25e3 - 1)
+    with pytest.raises(ValueError, match="max_nm_per_s = -1.0"):
+        rate_settings({"max_nm_per_s": -1})
+    with pytest.raises(ValueError, match="unknown keys"):
+        rate_settings({"rate": 1})
+
+
+def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exactly(tmp_path):
+    """The shipped agent (integrator, command in the observation, features, frozen normalisation) gives,
+    on the standard env, the very torques the policy sent through the training wrapper."""
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "protocol=null", "--set", "pretrain=null", "--set", "action=torque_rate",
+                         "--set", "torque_rate={max_nm_per_s: 30000, initial_torque_nm: 6000}",
+                         "--set", "policy_kwargs={log_std_init: -1.0}")
+    from agents.rl import load
+    from agents.torque_rate import TorqueRateAgent
+    from agents.training import make_training_env
+
+    agent = load(out)
+    assert isinstance(agent, TorqueRateAgent) and agent.rate == 30000 and agent.initial == 6000
+    cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
+    kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
+    venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,
+                             normalize_path=out / "vecnormalize.pkl")
+    env = gym.make("HSBrakeFast-v0", **kwargs)
+    agent.bind(env)
+    obs_t = venv.reset()
+    obs, _ = env.reset(seed=7)
+    state = None
+    for k in range(60):
+        policy_action, _ = agent.policy.model.predict(obs_t, deterministic=True)
+        action, state = agent.predict(obs, state, np.array([k == 0]))
+        obs_t, *_ = venv.step(policy_action)
+        wrapper = venv
+        while not hasattr(wrapper, "command"):
+            wrapper = wrapper.venv
+        assert np.array_equal(state[0], wrapper.command[0]), k
+        obs, *_ = env.step(action)
+    assert np.any(state != 6000)

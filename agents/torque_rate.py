@@ -1,0 +1,130 @@
+"""A bounded torque-rate action: the action architecture of the ``ppo`` and ``sac`` agents.
+
+The policy's output sets the four torque commands, as a bounded change of each command per control
+step: ``T <- clip(T + a * rate * dt, 0, T_max)`` with ``a`` in [-1, 1] and ``rate`` in N m/s
+(:func:`rate_commands`, the one copy of the law). There is no controller in it: the command is the
+integral of the policy's output, and the policy sees the command (appended to the observation,
+``/ T_max``) so that it knows the state it changes. Every episode starts from ``initial_torque_nm``.
+
+Why a rate and not the torque itself: exploration noise on a direct torque command pushes a wheel over
+the adhesion peak within one step; on the rate the same noise moves the torque by ``sigma * rate * dt``
+per step, which the policy's own feedback can correct before the wheel locks (docs/agents.md).
+
+In training the law runs in :class:`VecTorqueRate`, a VecEnv wrapper under SB3; the shipped agent,
+:class:`TorqueRateAgent`, runs the same law on the standard env, so it speaks torques to it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
+
+__all__ = ["DEFAULT_RATE_NM_S", "DEFAULT_INITIAL_TORQUE_NM", "rate_settings", "rate_commands", "VecTorqueRate",
+           "TorqueRateAgent"]
+
+DEFAULT_RATE_NM_S = 40e3
+DEFAULT_INITIAL_TORQUE_NM = 8e3
+
+
+def rate_settings(cfg: dict[str, Any] | None) -> tuple[float, float]:
+    """(rate N m/s, initial torque N m) from a config's ``torque_rate: {max_nm_per_s, initial_torque_nm}``,
+    checked."""
+    cfg = dict(cfg or {})
+    unknown = set(cfg) - {"max_nm_per_s", "initial_torque_nm"}
+    if unknown:
+        raise ValueError(f"torque_rate: unknown keys {sorted(unknown)}: allowed are max_nm_per_s, initial_torque_nm")
+    rate = float(cfg.get("max_nm_per_s", DEFAULT_RATE_NM_S))
+    initial = float(cfg.get("initial_torque_nm", DEFAULT_INITIAL_TORQUE_NM))
+    if not (np.isfinite(rate) and rate > 0):
+        raise ValueError(f"torque_rate.max_nm_per_s = {rate!r} is outside the allowed range (0, inf) N m/s")
+    if not (np.isfinite(initial) and initial >= 0):
+        raise ValueError(f"torque_rate.initial_torque_nm = {initial!r} is outside the allowed range [0, inf) N m")
+    return rate, initial
+
+
+def rate_commands(action: np.ndarray, command: np.ndarray, rate_nm_s: float, dt: float,
+                  max_torque_nm: float) -> np.ndarray:
+    """Advance the torque commands ``command`` (..., 4) in place by the policy's ``action`` in [-1, 1]
+    (clipped) times ``rate_nm_s * dt``, within [0, max_torque_nm]; returns the env's action (the
+    commands mapped to [-1, 1])."""
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    command[...] = np.clip(command + a * (rate_nm_s * dt), 0.0, max_torque_nm)
+    return np.clip(2.0 * command / max_torque_nm - 1.0, -1.0, 1.0).astype(np.float32)
+
+
+def _with_command(obs: np.ndarray, command: np.ndarray, max_torque_nm: float) -> np.ndarray:
+    return np.concatenate([obs, (command / max_torque_nm).astype(np.float32)], axis=-1)
+
+
+class VecTorqueRate(VecEnvWrapper):
+    """Training: the policy's action is the rate of the four torque commands; the observation is the
+    env's followed by the commands / max_torque_nm (terminal observations too)."""
+
+    def __init__(self, venv: VecEnv, rate_nm_s: float = DEFAULT_RATE_NM_S,
+                 initial_torque_nm: float = DEFAULT_INITIAL_TORQUE_NM) -> None:
+        base = venv.observation_space
+        space = gym.spaces.Box(np.concatenate([base.low, np.zeros(4, np.float32)]),
+                               np.concatenate([base.high, np.ones(4, np.float32)]), dtype=np.float32)
+        super().__init__(venv, observation_space=space, action_space=gym.spaces.Box(-1.0, 1.0, (4,), np.float32))
+        self.rate = float(rate_nm_s)
+        self.dt = float(venv.get_attr("control_interval_s", [0])[0])
+        self.max_torque = float(venv.get_attr("max_torque_nm", [0])[0])
+        self.initial = float(initial_torque_nm)
+        if self.initial > self.max_torque:
+            raise ValueError(f"torque_rate.initial_torque_nm = {self.initial} is outside the allowed range "
+                             f"[0, {self.max_torque}] N m (the env's max_torque_nm)")
+        self.command = np.full((venv.num_envs, 4), self.initial)
+
+    def reset(self):
+        self.command[:] = self.initial
+        return _with_command(self.venv.reset(), self.command, self.max_torque)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(rate_commands(actions, self.command, self.rate, self.dt, self.max_torque))
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for i, info in enumerate(infos):
+            if "terminal_observation" in info:
+                info["terminal_observation"] = _with_command(info["terminal_observation"], self.command[i],
+                                                             self.max_torque)
+        self.command[dones] = self.initial
+        return _with_command(obs, self.command, self.max_torque), rewards, dones, infos
+
+
+class TorqueRateAgent:
+    """A trained torque-rate policy with its integrator, speaking torques to the standard env (SB3's
+    predict protocol; the per-env commands live in ``state`` and restart at ``episode_start``)."""
+
+    def __init__(self, policy: Any, rate_nm_s: float, initial_torque_nm: float) -> None:
+        self.policy = policy              # agents.rl.RLAgent: features and normalisation, then the model
+        self.name = policy.name
+        self.rate = float(rate_nm_s)
+        self.initial = float(initial_torque_nm)
+        self.env = None
+
+    def bind(self, env: Any) -> "TorqueRateAgent":
+        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        self.policy.bind(env)
+        return self
+
+    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
+        """Nothing to prepare: the commands live in ``state`` and restart at ``episode_start``."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        if self.env is None:
+            raise RuntimeError("TorqueRateAgent.bind(env) must be called before predict()")
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        n = batch.shape[0]
+        if state is None or np.shape(state) != (n, 4):
+            state = np.full((n, 4), self.initial)
+        if episode_start is not None:
+            state[np.atleast_1d(episode_start).astype(bool)] = self.initial
+        action, _ = self.policy.predict(_with_command(batch, state, self.env.max_torque_nm), None, None, deterministic)
+        env_action = rate_commands(action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm)
+        return (env_action[0] if single else env_action), state
