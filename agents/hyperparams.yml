@@ -36,56 +36,68 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # PPO warm-started by behaviour cloning of the slip controller, then trained on the reward
-    # (docs/agents.md: PPO from scratch settles at the optimal constant torque).
+    # PPO from the reward alone on the four torques (no demonstrations, no controller): the best of the
+    # probes A-H of docs/agents.md (probe C); the protocol picks the checkpoint on validation. The
+    # behaviour-clone warm start is the documented option: --config agents/policies/ppo-imitation/config.yml
+    action: torque
     features: creep
     env_kwargs:
       initial_speed_mps: [50.0, 90.0]
-      rail: [dry, dry, wet, change]
-      irregularity: [sinusoid, random, smooth]
+      rail: [dry, wet, change]
+      irregularity: [sinusoid, random]
     n_envs: 32
     vec_env: batched
-    normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}
     policy: MlpPolicy
     n_steps: 64
-    batch_size: 256
-    n_epochs: 3
-    learning_rate: 1.0e-5
-    gamma: 0.995
+    batch_size: 512
+    n_epochs: 5
+    learning_rate: 3.0e-4
+    gamma: 0.99
     gae_lambda: 0.95
-    clip_range: 0.05
+    clip_range: 0.2
     ent_coef: 0.0
     max_grad_norm: 0.5
-    policy_kwargs: {net_arch: [128, 128], log_std_init: -3.0, activation_fn: tanh}
-    pretrain: {demonstrator: slip-pi, episodes: 48, epochs: 30, log_std: -3.0}
-    shaping: {deceleration_mps2: 2.5}
-    terminate_on_lock: 1.0
-    eval_freq: 10000
-    n_eval_episodes: 2
-    checkpoint_freq: 10000
-  sac:
-    features: creep
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5, activation_fn: tanh}
     initial_action: -0.3
+    shaping: {deceleration_mps2: 2.5}
+    protocol: {eval_freq: 50000}
+    eval_freq: 1000000000
+    n_eval_episodes: 1
+    checkpoint_freq: 50000
+  sac:
+    # SAC from the reward alone on the four torques: gSDE exploration from the first step (SB3's
+    # uniform warm-up actions lock every wheel), a low entropy target, termination on lock charging
+    # the rest of the stop; 16 batched envs, one gradient step per 16 env steps (docs/agents.md, sac-a..c)
+    action: torque
+    features: creep
     env_kwargs:
       initial_speed_mps: [50.0, 90.0]
-      rail: [dry, dry, wet, change]
-      irregularity: [sinusoid, random, smooth]
-    n_envs: 1
+      rail: [dry, wet, change]
+      irregularity: [sinusoid, random]
+    n_envs: 16
     vec_env: batched
-    normalize: {norm_obs: true, norm_reward: false, gamma: 0.995}
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}
     policy: MlpPolicy
-    buffer_size: 200000
+    buffer_size: 300000
     batch_size: 256
     learning_starts: 5000
     learning_rate: 3.0e-4
-    gamma: 0.995
+    gamma: 0.99
     tau: 0.005
     train_freq: 1
     gradient_steps: 1
-    policy_kwargs: {net_arch: [128, 128]}
-    eval_freq: 25000
-    n_eval_episodes: 2
-    checkpoint_freq: 25000
+    use_sde: true
+    use_sde_at_warmup: true
+    target_entropy: -12.0
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+    initial_action: -0.6
+    shaping: {deceleration_mps2: 2.5}
+    terminate_on_lock: 0.3
+    protocol: {eval_freq: 50000}
+    eval_freq: 1000000000
+    n_eval_episodes: 1
+    checkpoint_freq: 50000
 HSBrakeFast-v0:
   learned:
     <<: *learned

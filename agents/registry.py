@@ -7,29 +7,41 @@ from pathlib import Path
 from .base import Agent
 from .rule_based import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
 
-SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "ppo-hsbrake"
-LEARNED_RUNS = Path(__file__).resolve().parent / "policies" / "learned"
+POLICIES = Path(__file__).resolve().parent / "policies"
+IMITATION_POLICY = POLICIES / "ppo-imitation"     # the behaviour clone of slip-pi (a documented option, docs/agents.md)
+LEARNED_RUNS = POLICIES / "learned"
+# shipped agents trained with several seeds through the protocol: name -> folder of seed_* runs
+SHIPPED_RUNS = {"learned": LEARNED_RUNS, "ppo": POLICIES / "ppo", "sac": POLICIES / "sac"}
 
 
-def learned_checkpoint() -> Path:
-    """The shipped ``learned`` agent: of the committed seeds in agents/policies/learned, the checkpoint
-    with the best validation score (the protocol's choice; the test set plays no part in it)."""
+def best_checkpoint(runs: Path) -> Path:
+    """Of the committed seeds in ``runs`` (seed_*/), the checkpoint with the best validation score (the
+    protocol's choice; the test set plays no part in it). A checkpoint that failed a validation
+    episode (no stop) scores as infinitely long."""
     import json
 
     best = None
-    for val in sorted(LEARNED_RUNS.glob("seed_*/eval/validation.json")):
+    for val in sorted(Path(runs).glob("seed_*/eval/validation.json")):
         b = json.loads(val.read_text())["best"]
-        if best is None or b["mean_over_limit_pct"] < best[0]:
-            best = (b["mean_over_limit_pct"], val.parent / b["model"])
+        score = b["mean_over_limit_pct"] if b["mean_over_limit_pct"] is not None else float("inf")
+        if best is None or score < best[0]:
+            best = (score, val.parent / b["model"])
     if best is None:
-        raise FileNotFoundError(f"no learned runs in {LEARNED_RUNS}")
+        raise FileNotFoundError(f"no trained seeds (seed_*/eval/validation.json) in {runs}")
     return best[1]
+
+
+def learned_checkpoint() -> Path:
+    """The shipped ``learned`` agent (:func:`best_checkpoint` of agents/policies/learned)."""
+    return best_checkpoint(LEARNED_RUNS)
 NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle",
-         "ppo (the shipped policy)", "learned (creep targets over the PI loop)",
+         "ppo, sac (learned from the reward alone, on torque rates)", "learned (creep targets over the PI loop)",
+         "ppo-imitation (the behaviour clone of slip-pi)",
          "PATH (a run folder or model .zip)")
 
 
-RULE_BASED = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "shipped", "learned")
+RULE_BASED = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "sac", "learned",
+              "ppo-imitation")
 
 
 def check_agent_name(name: str) -> None:
@@ -66,17 +78,17 @@ def make_agent(name: str) -> Agent:
         return SlipPI()
     if name == "creep-oracle":
         return CreepOracle()
-    if name == "learned":
+    if name in SHIPPED_RUNS:
         from .rl import load
 
-        agent = load(learned_checkpoint())
-        agent.name = "learned"
+        agent = load(best_checkpoint(SHIPPED_RUNS[name]))
+        agent.name = name
         return agent
-    if name in ("ppo", "shipped"):
-        from .rl import RLAgent
+    if name == "ppo-imitation":
+        from .rl import load
 
-        agent = RLAgent(SHIPPED_POLICY)
-        agent.name = "ppo"
+        agent = load(IMITATION_POLICY)
+        agent.name = name
         return agent
     path = Path(name)
     if path.exists() or "/" in name or name.endswith(".zip"):

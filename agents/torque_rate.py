@@ -2,7 +2,9 @@
 
 The policy's output sets the four torque commands, as a bounded change of each command per control
 step: ``T <- clip(T + a * rate * dt, 0, T_max)`` with ``a`` in [-1, 1] and ``rate`` in N m/s
-(:func:`rate_commands`, the one copy of the law). There is no controller in it: the command is the
+(:func:`rate_commands`, the one copy of the law). The rate may be asymmetric, like a brake valve that
+fills slowly and exhausts fast: ``max_nm_per_s`` for an increase (a > 0), ``release_nm_per_s`` for a
+decrease (a < 0; default the same). There is no controller in it: the command is the
 integral of the policy's output, and the policy sees the command (appended to the observation,
 ``/ T_max``) so that it knows the state it changes. Every episode starts from ``initial_torque_nm``.
 
@@ -16,42 +18,54 @@ In training the law runs in :class:`VecTorqueRate`, a VecEnv wrapper under SB3; 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-__all__ = ["DEFAULT_RATE_NM_S", "DEFAULT_INITIAL_TORQUE_NM", "rate_settings", "rate_commands", "VecTorqueRate",
-           "TorqueRateAgent"]
+__all__ = ["DEFAULT_RATE_NM_S", "DEFAULT_INITIAL_TORQUE_NM", "RateLaw", "rate_settings", "rate_commands",
+           "VecTorqueRate", "TorqueRateAgent"]
 
 DEFAULT_RATE_NM_S = 40e3
 DEFAULT_INITIAL_TORQUE_NM = 8e3
 
 
-def rate_settings(cfg: dict[str, Any] | None) -> tuple[float, float]:
-    """(rate N m/s, initial torque N m) from a config's ``torque_rate: {max_nm_per_s, initial_torque_nm}``,
-    checked."""
+class RateLaw(NamedTuple):
+    """The torque-rate law of a run: increase and decrease rates (N m/s), the episode's first command (N m)."""
+    rate_nm_s: float
+    initial_torque_nm: float
+    release_nm_per_s: float
+
+
+_KEYS = ("max_nm_per_s", "release_nm_per_s", "initial_torque_nm")
+
+
+def rate_settings(cfg: dict[str, Any] | None) -> RateLaw:
+    """The law of a config's ``torque_rate: {max_nm_per_s, release_nm_per_s, initial_torque_nm}``, checked."""
     cfg = dict(cfg or {})
-    unknown = set(cfg) - {"max_nm_per_s", "initial_torque_nm"}
+    unknown = set(cfg) - set(_KEYS)
     if unknown:
-        raise ValueError(f"torque_rate: unknown keys {sorted(unknown)}: allowed are max_nm_per_s, initial_torque_nm")
+        raise ValueError(f"torque_rate: unknown keys {sorted(unknown)}: allowed are {', '.join(_KEYS)}")
     rate = float(cfg.get("max_nm_per_s", DEFAULT_RATE_NM_S))
+    release = float(cfg.get("release_nm_per_s", rate))
     initial = float(cfg.get("initial_torque_nm", DEFAULT_INITIAL_TORQUE_NM))
-    if not (np.isfinite(rate) and rate > 0):
-        raise ValueError(f"torque_rate.max_nm_per_s = {rate!r} is outside the allowed range (0, inf) N m/s")
+    for name, value in (("max_nm_per_s", rate), ("release_nm_per_s", release)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"torque_rate.{name} = {value!r} is outside the allowed range (0, inf) N m/s")
     if not (np.isfinite(initial) and initial >= 0):
         raise ValueError(f"torque_rate.initial_torque_nm = {initial!r} is outside the allowed range [0, inf) N m")
-    return rate, initial
+    return RateLaw(rate, initial, release)
 
 
 def rate_commands(action: np.ndarray, command: np.ndarray, rate_nm_s: float, dt: float,
-                  max_torque_nm: float) -> np.ndarray:
+                  max_torque_nm: float, release_nm_per_s: float | None = None) -> np.ndarray:
     """Advance the torque commands ``command`` (..., 4) in place by the policy's ``action`` in [-1, 1]
-    (clipped) times ``rate_nm_s * dt``, within [0, max_torque_nm]; returns the env's action (the
-    commands mapped to [-1, 1])."""
+    (clipped) times ``rate_nm_s * dt`` (``release_nm_per_s * dt`` for a < 0), within [0, max_torque_nm];
+    returns the env's action (the commands mapped to [-1, 1])."""
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    command[...] = np.clip(command + a * (rate_nm_s * dt), 0.0, max_torque_nm)
+    release = rate_nm_s if release_nm_per_s is None else release_nm_per_s
+    command[...] = np.clip(command + a * (np.where(a > 0, rate_nm_s, release) * dt), 0.0, max_torque_nm)
     return np.clip(2.0 * command / max_torque_nm - 1.0, -1.0, 1.0).astype(np.float32)
 
 
@@ -64,12 +78,13 @@ class VecTorqueRate(VecEnvWrapper):
     env's followed by the commands / max_torque_nm (terminal observations too)."""
 
     def __init__(self, venv: VecEnv, rate_nm_s: float = DEFAULT_RATE_NM_S,
-                 initial_torque_nm: float = DEFAULT_INITIAL_TORQUE_NM) -> None:
+                 initial_torque_nm: float = DEFAULT_INITIAL_TORQUE_NM, release_nm_per_s: float | None = None) -> None:
         base = venv.observation_space
         space = gym.spaces.Box(np.concatenate([base.low, np.zeros(4, np.float32)]),
                                np.concatenate([base.high, np.ones(4, np.float32)]), dtype=np.float32)
         super().__init__(venv, observation_space=space, action_space=gym.spaces.Box(-1.0, 1.0, (4,), np.float32))
         self.rate = float(rate_nm_s)
+        self.release = self.rate if release_nm_per_s is None else float(release_nm_per_s)
         self.dt = float(venv.get_attr("control_interval_s", [0])[0])
         self.max_torque = float(venv.get_attr("max_torque_nm", [0])[0])
         self.initial = float(initial_torque_nm)
@@ -83,7 +98,7 @@ class VecTorqueRate(VecEnvWrapper):
         return _with_command(self.venv.reset(), self.command, self.max_torque)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(rate_commands(actions, self.command, self.rate, self.dt, self.max_torque))
+        self.venv.step_async(rate_commands(actions, self.command, self.rate, self.dt, self.max_torque, self.release))
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -99,10 +114,12 @@ class TorqueRateAgent:
     """A trained torque-rate policy with its integrator, speaking torques to the standard env (SB3's
     predict protocol; the per-env commands live in ``state`` and restart at ``episode_start``)."""
 
-    def __init__(self, policy: Any, rate_nm_s: float, initial_torque_nm: float) -> None:
+    def __init__(self, policy: Any, rate_nm_s: float, initial_torque_nm: float,
+                 release_nm_per_s: float | None = None) -> None:
         self.policy = policy              # agents.rl.RLAgent: features and normalisation, then the model
         self.name = policy.name
         self.rate = float(rate_nm_s)
+        self.release = self.rate if release_nm_per_s is None else float(release_nm_per_s)
         self.initial = float(initial_torque_nm)
         self.env = None
 
@@ -126,5 +143,6 @@ class TorqueRateAgent:
         if episode_start is not None:
             state[np.atleast_1d(episode_start).astype(bool)] = self.initial
         action, _ = self.policy.predict(_with_command(batch, state, self.env.max_torque_nm), None, None, deterministic)
-        env_action = rate_commands(action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm)
+        env_action = rate_commands(action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm,
+                                   self.release)
         return (env_action[0] if single else env_action), state

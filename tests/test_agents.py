@@ -274,12 +274,12 @@ def test_behaviour_cloning_warm_start_end_to_end(tmp_path):
     assert info["demonstrator"] == "slip-pi" and info["samples"] > 500 and info["actor_mse"] < 0.05
 
 
-def test_the_shipped_policy_loads_and_brakes_without_locking():
-    from agents.registry import SHIPPED_POLICY, make_agent
+def test_the_imitation_policy_loads_and_brakes_without_locking():
+    from agents.registry import IMITATION_POLICY, make_agent
 
-    assert (SHIPPED_POLICY / "model.zip").exists() and (SHIPPED_POLICY / "vecnormalize.pkl").exists()
+    assert (IMITATION_POLICY / "model.zip").exists() and (IMITATION_POLICY / "vecnormalize.pkl").exists()
     env = gym.make("HSBrakeFast-v0")
-    r = run_episode(env, make_agent("ppo"), seed=0)
+    r = run_episode(env, make_agent("ppo-imitation"), seed=0)
     opt = run_episode(env, OptimalConstantTorque(), seed=0)
     assert r.stopped and max(r.locked_duration_s) == 0.0
     assert r.braking_distance_m < 0.9 * opt.braking_distance_m
@@ -381,6 +381,12 @@ def test_rate_commands_integrate_the_action_within_the_torque_range():
     env_action = rate_commands(np.array([[1.0, -0.5, 1.0, -3.0]]), cmd, 40e3, 0.01, 25e3)
     assert np.allclose(cmd, [[5.4e3, 4.8e3, 25e3, 0.0]])            # +400, -200, capped, clipped action, floor
     assert np.allclose(env_action, 2 * cmd / 25e3 - 1)
+    cmd = np.array([[5e3, 5e3, 5e3, 5e3]])                          # a brake valve: slow fill, fast exhaust
+    rate_commands(np.array([[1.0, 0.5, -0.5, -1.0]]), cmd, 40e3, 0.01, 25e3, release_nm_per_s=200e3)
+    assert np.allclose(cmd, [[5.4e3, 5.2e3, 4e3, 3e3]])
+    assert rate_settings({"max_nm_per_s": 1e4}).release_nm_per_s == 1e4
+    with pytest.raises(ValueError, match="release_nm_per_s = 0.0"):
+        rate_settings({"release_nm_per_s": 0})
     with pytest.raises(ValueError, match="max_nm_per_s = -1.0"):
         rate_settings({"max_nm_per_s": -1})
     with pytest.raises(ValueError, match="unknown keys"):
@@ -392,14 +398,14 @@ def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exac
     on the standard env, the very torques the policy sent through the training wrapper."""
     out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
                          "--set", "protocol=null", "--set", "pretrain=null", "--set", "action=torque_rate",
-                         "--set", "torque_rate={max_nm_per_s: 30000, initial_torque_nm: 6000}",
+                         "--set", "torque_rate={max_nm_per_s: 30000, release_nm_per_s: 90000, initial_torque_nm: 6000}",
                          "--set", "policy_kwargs={log_std_init: -1.0}")
     from agents.rl import load
     from agents.torque_rate import TorqueRateAgent
     from agents.training import make_training_env
 
     agent = load(out)
-    assert isinstance(agent, TorqueRateAgent) and agent.rate == 30000 and agent.initial == 6000
+    assert isinstance(agent, TorqueRateAgent) and (agent.rate, agent.release, agent.initial) == (30000, 90000, 6000)
     cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
     kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
     venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,

@@ -71,8 +71,8 @@ def test_every_command_line_parses():
     assert {"train.py", "evaluate.py", "-m"} <= seen
 
 
-def test_the_shipped_policy_command_uses_a_new_folder_and_its_config_exists():
-    line = next(l for l in _command_lines() if "agents/policies/ppo-hsbrake/config.yml" in l)
+def test_the_imitation_policy_command_uses_a_new_folder_and_its_config_exists():
+    line = next(l for l in _command_lines() if "agents/policies/ppo-imitation/config.yml" in l)
     args = shlex.split(line)
     out = Path(args[args.index("--out") + 1])
-    assert not (ROOT / out).exists() and (ROOT / "agents/policies/ppo-hsbrake/config.yml").exists()
+    assert not (ROOT / out).exists() and (ROOT / "agents/policies/ppo-imitation/config.yml").exists()
