@@ -123,10 +123,13 @@ def set_initial_action(model, value: float) -> None:
     import torch
 
     with torch.no_grad():
-        if hasattr(model.policy, "action_net"):                       # PPO
-            model.policy.action_net.bias.fill_(value)
+        if hasattr(model.policy, "action_net"):                       # PPO (an MLP head, or the wheel-shared one)
+            net = model.policy.action_net
+            (net if isinstance(net, torch.nn.Linear) else net.linear).bias.fill_(value)
         else:                                                          # SAC: tanh-squashed mean
-            model.policy.actor.mu.bias.fill_(float(torch.atanh(torch.tensor(value))))
+            mu = model.policy.actor.mu                                 # Linear, or (gSDE) Linear + Hardtanh
+            linear = mu if isinstance(mu, torch.nn.Linear) else [m for m in mu if isinstance(m, torch.nn.Linear)][-1]
+            linear.bias.fill_(float(torch.atanh(torch.tensor(value))))
 
 
 def warm_start(model, env, pretrain_cfg: dict[str, Any], seed: int, out: Path) -> None:
@@ -287,6 +290,12 @@ def main(argv: list[str] | None = None) -> int:
                 "num_threads", "action", "torque_rate"):
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
+    if cfg.get("policy") == "WheelSharedPolicy":
+        from agents.wheel_policy import WheelSharedPolicy, wheel_layout
+
+        cfg["policy"] = WheelSharedPolicy
+        structure = getattr(env, "structure", None) or env.get_attr("observation_structure", [0])[0]
+        cfg["policy_kwargs"].update(wheel_layout(structure))
     algo_cls = {"ppo": PPO, "sac": SAC, "learned": PPO}[args.algo]
     if resume:
         model = algo_cls.load(resume[0], env=env, device=args.device)

@@ -37,7 +37,8 @@ HSBrake-v0:
   learned: *learned
   ppo:
     # PPO from the reward alone on the four torques (no demonstrations, no controller): the best of the
-    # probes A-H of docs/agents.md (probe C); the protocol picks the checkpoint on validation. The
+    # probes of docs/agents.md (probe N: gSDE exploration, resampled every 8 steps, so that the
+    # exploration survives the actuator's 0.1 s lag); the protocol picks the checkpoint on validation. The
     # behaviour-clone warm start is the documented option: --config agents/policies/ppo-imitation/config.yml
     action: torque
     features: creep
@@ -58,7 +59,9 @@ HSBrake-v0:
     clip_range: 0.2
     ent_coef: 0.0
     max_grad_norm: 0.5
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5, activation_fn: tanh}
+    use_sde: true
+    sde_sample_freq: 8
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
     initial_action: -0.3
     shaping: {deceleration_mps2: 2.5}
     protocol: {eval_freq: 50000}
@@ -68,7 +71,7 @@ HSBrake-v0:
   sac:
     # SAC from the reward alone on the four torques: gSDE exploration from the first step (SB3's
     # uniform warm-up actions lock every wheel), a low entropy target, termination on lock charging
-    # the rest of the stop; 16 batched envs, one gradient step per 16 env steps (docs/agents.md, sac-a..c)
+    # the rest of the stop; 16 batched envs, two gradient steps per 16 env steps (docs/agents.md, sac-A..C)
     action: torque
     features: creep
     env_kwargs:
@@ -86,7 +89,7 @@ HSBrake-v0:
     gamma: 0.99
     tau: 0.005
     train_freq: 1
-    gradient_steps: 1
+    gradient_steps: 2
     use_sde: true
     use_sde_at_warmup: true
     target_entropy: -12.0

@@ -92,6 +92,8 @@ class VecTorqueRate(VecEnvWrapper):
             raise ValueError(f"torque_rate.initial_torque_nm = {self.initial} is outside the allowed range "
                              f"[0, {self.max_torque}] N m (the env's max_torque_nm)")
         self.command = np.full((venv.num_envs, 4), self.initial)
+        n = base.shape[0]
+        self.structure = {**venv.get_attr("observation_structure", [0])[0], "command": slice(n, n + 4)}
 
     def reset(self):
         self.command[:] = self.initial

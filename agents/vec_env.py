@@ -103,7 +103,8 @@ class VecCreepFeatures(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv) -> None:
         base = venv.observation_space
-        self.structure = dict(venv.get_attr("observation_structure", [0])[0])
+        inner = getattr(venv, "structure", None)        # a wrapper below that appended its own slices
+        self.structure = dict(inner if inner is not None else venv.get_attr("observation_structure", [0])[0])
         self.wheel_radius_m = float(venv.get_attr("wheel_radius_m", [0])[0])
         n = base.shape[0]
         self._base_structure = dict(self.structure)

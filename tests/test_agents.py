@@ -425,3 +425,33 @@ def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exac
         assert np.array_equal(state[0], wrapper.command[0]), k
         obs, *_ = env.step(action)
     assert np.any(state != 6000)
+
+
+def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
+    """Each wheel's action depends on its own inputs and the train's only; a saved model gives the same actions."""
+    import torch
+
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "protocol=null", "--set", "policy=WheelSharedPolicy",
+                         "--set", "policy_kwargs={hidden: 8, critic_arch: [16], log_std_init: -1.0}")
+    from agents.rl import load
+    from agents.wheel_policy import WheelSharedPolicy
+
+    agent = load(out)
+    policy = agent.model.policy
+    assert isinstance(policy, WheelSharedPolicy)
+    env = gym.make("HSBrakeFast-v0")
+    agent.bind(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    x = torch.as_tensor(agent.transform(obs)[None])
+    with torch.no_grad():
+        base = policy.get_distribution(x).distribution.mean
+        st = env.unwrapped.observation_structure
+        bumped = x.clone()
+        bumped[0, st["contact_force"].start + 2] += 1.0              # wheel 3's contact force only
+        moved = policy.get_distribution(bumped).distribution.mean
+    changed = (moved - base).abs()[0] > 1e-7
+    assert changed.tolist() == [False, False, True, False]
+    assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
