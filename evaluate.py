@@ -1,12 +1,14 @@
 """Score agents on HSBrake scenarios with one evaluation, print one table, write JSON, CSV and figures.
 
     python evaluate.py --agents ppo optimal-constant wsp --env HSBrake-v0 --initial-speed 70 --rail dry
-    python evaluate.py            # the standard comparison (shipped policy against the baselines)
+    python evaluate.py            # the standard comparison (shipped learned agents against the baselines)
 
 Agents: constant:TORQUE_NM, optimal-constant (largest constant torque with no lock, for the episode's
 scenario), optimal-constant-dry (the dry-rail optimum applied whatever the rail), wsp (wheel-slide
 protection), slip-pi (creep PI control), creep-oracle (the slip controller at the best constant creep
-target for the scenario), ppo (the shipped policy), or a run folder / model .zip.
+target for the scenario), the shipped learned agents ppo and sac (from the reward alone, on the
+torques) and learned (creep targets over the PI loop), ppo-imitation (the behaviour clone of slip-pi),
+or a run folder / model .zip.
 Scenarios: every combination of --initial-speed and --rail; "change" is dry rail turning wet at a
 random point 30-300 m ahead (one draw per episode seed). The same seeds serve every agent.
 """
@@ -22,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent
-STANDARD_AGENTS = ("ppo", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle")
+STANDARD_AGENTS = ("ppo", "sac", "learned", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle")
 STANDARD_SPEEDS = (50.0, 70.0, 90.0)
 STANDARD_RAILS = ("dry", "wet", "change")
 

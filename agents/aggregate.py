@@ -92,19 +92,28 @@ def aggregate(groups: dict[str, list[dict[str, Any]]], reps: int = 2000, seed: i
     return rows
 
 
+def _nearest(timesteps: list[int], step: int, tolerance: float = 0.02) -> int | None:
+    """Index of the evaluation within ``tolerance`` (relative) of ``step``, or None."""
+    k = int(np.argmin([abs(t - step) for t in timesteps]))
+    return k if abs(timesteps[k] - step) <= tolerance * step else None
+
+
 def curves(groups: dict[str, list[dict[str, Any]]], reps: int = 500, seed: int = 0) -> dict[str, dict[str, list]]:
-    """Per agent, at each common evaluation step: IQM and 95 % CI over runs x validation scenarios."""
+    """Per agent, at each evaluation step every run has (within 2 %, so that a resumed run's extra
+    evaluation at its restart does not shift the others): IQM and 95 % CI over runs x validation scenarios."""
     out = {}
     for name, runs in groups.items():
         vals = [r["validation"] for r in runs if r["validation"]]
         if not vals:
             continue
-        n = min(len(v["timesteps"]) for v in vals)
-        steps = vals[0]["timesteps"][:n]
-        iqm, lo, hi = [], [], []
-        for k in range(n):
-            m = np.array([[FAIL_PCT if x is None else x for x in v["over_limit_pct"][k]] for v in vals])
+        steps, iqm, lo, hi = [], [], [], []
+        for step in vals[0]["timesteps"]:
+            idx = [_nearest(v["timesteps"], step) for v in vals]
+            if any(k is None for k in idx) or (steps and step - steps[-1] < 0.02 * step):
+                continue
+            m = np.array([[FAIL_PCT if x is None else x for x in v["over_limit_pct"][k]] for v, k in zip(vals, idx)])
             a, b, c = _iqm_ci(m, reps, seed)
+            steps.append(int(step))
             iqm.append(a)
             lo.append(b)
             hi.append(c)
@@ -123,6 +132,7 @@ def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
         ax.plot(c["timesteps"], c["iqm"], label=name)
         ax.fill_between(c["timesteps"], c["ci_low"], c["ci_high"], alpha=0.25)
     ax.set_xlabel("env steps")
+    ax.set_yscale("log")                 # learned agents at +7 % and reward-only ones at +50 % on one axis
     ax.set_ylabel("distance over the adhesion limit (%)\nIQM, 95 % CI (validation set)")
     ax.legend(fontsize=8)
     fig.tight_layout()

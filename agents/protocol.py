@@ -72,6 +72,11 @@ class ProtocolCallback(BaseCallback):
         self.env_id = env_id
         self._last = 0
         self.curve: dict[str, Any] = {"timesteps": [], "scenarios": None, "over_limit_pct": [], "best": None}
+        saved = self.folder / "validation.json"
+        if saved.exists():                       # a resumed run (train.py refuses a fresh run in a used folder)
+            self.curve = json.loads(saved.read_text())
+            if self.curve["timesteps"]:
+                self._last = int(self.curve["timesteps"][-1])
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= self.eval_freq:
@@ -101,7 +106,8 @@ class ProtocolCallback(BaseCallback):
                                     for eps in res["over_limit_pct"]])
         score = _mean(res["over_limit_pct"])
         best = c["best"]
-        if best is None or score < best["mean_over_limit_pct"]:
+        best_score = np.inf if best is None or best["mean_over_limit_pct"] is None else best["mean_over_limit_pct"]
+        if best is None or score < best_score:
             if best is not None:                 # only the best and the latest checkpoints are kept
                 self._remove(best["timesteps"])
             c["best"] = {"timesteps": steps, "mean_over_limit_pct": score, "model": path.name, "env": self.env_id}

@@ -360,6 +360,28 @@ def test_the_shipped_learned_agent_loads_by_name_and_speaks_torques():
     assert r.agent == "learned" and r.stopped and max(r.locked_duration_s) == 0.0
 
 
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_the_shipped_reward_only_agents_are_the_validation_choice_and_speak_torques(name):
+    """ppo and sac: the committed seeds' best validation checkpoint, on the torques, through the protocol."""
+    from agents.registry import SHIPPED_RUNS, best_checkpoint, make_agent
+
+    runs = sorted(SHIPPED_RUNS[name].glob("seed_*"))
+    assert len(runs) >= 3
+    for run in runs:
+        cfg = yaml.safe_load((run / "config.yml").read_text())
+        assert cfg["algo"] == name and "pretrain" not in cfg["hyperparameters"]
+        assert cfg["hyperparameters"]["action"] == "torque" and (run / "test.json").exists()
+    chosen = best_checkpoint(SHIPPED_RUNS[name])
+    scores = [json.loads((r / "eval" / "validation.json").read_text())["best"]["mean_over_limit_pct"] for r in runs]
+    assert json.loads((chosen.parent / "validation.json").read_text())["best"]["mean_over_limit_pct"] == min(
+        s for s in scores if s is not None)
+    agent = make_agent(name)
+    env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0)
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.bind(env).predict(obs)
+    assert env.action_space.contains(action) and agent.name == name
+
+
 def test_train_ray_connection_failure_is_one_line(monkeypatch):
     ray = pytest.importorskip("ray")
     sys.path.insert(0, str(ROOT))
@@ -455,3 +477,15 @@ def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
     changed = (moved - base).abs()[0] > 1e-7
     assert changed.tolist() == [False, False, True, False]
     assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
+
+
+def test_protocol_callback_of_a_resumed_run_continues_its_validation_curve(tmp_path):
+    from agents.protocol import ProtocolCallback
+
+    (tmp_path / "eval").mkdir()
+    saved = {"timesteps": [100, 200], "scenarios": ["a"], "over_limit_pct": [[50.0], [None]],
+             "best": {"timesteps": 100, "mean_over_limit_pct": 50.0, "model": "model_100_steps.zip", "env": "HSBrake-v0"}}
+    (tmp_path / "eval" / "validation.json").write_text(json.dumps(saved))
+    cb = ProtocolCallback(tmp_path, 100)
+    assert cb.curve == saved and cb._last == 200
+    assert ProtocolCallback(tmp_path / "fresh", 100).curve["timesteps"] == []

@@ -1,0 +1,50 @@
+algo: ppo
+env: HSBrake-v0
+hyperparameters:
+  action: torque
+  batch_size: 512
+  checkpoint_freq: 50000
+  clip_range: 0.2
+  ent_coef: 0.0
+  env_kwargs:
+    initial_speed_mps:
+    - 50.0
+    - 90.0
+    irregularity:
+    - sinusoid
+    - random
+    rail:
+    - dry
+    - wet
+    - change
+  eval_freq: 1000000000
+  features: creep
+  gae_lambda: 0.95
+  gamma: 0.99
+  initial_action: -0.3
+  learning_rate: 0.0003
+  max_grad_norm: 0.5
+  n_envs: 32
+  n_epochs: 5
+  n_eval_episodes: 1
+  n_steps: 64
+  normalize:
+    gamma: 0.99
+    norm_obs: true
+    norm_reward: true
+  policy: MlpPolicy
+  policy_kwargs:
+    activation_fn: tanh
+    log_std_init: -2.0
+    net_arch:
+    - 64
+    - 64
+  protocol:
+    eval_freq: 50000
+  sde_sample_freq: 8
+  shaping:
+    deceleration_mps2: 2.5
+  use_sde: true
+  vec_env: batched
+seed: 2
+timesteps: 300000
