@@ -69,12 +69,15 @@ def _iqm_ci(matrix: np.ndarray, reps: int, seed: int) -> tuple[float, float, flo
     from rliable import metrics
 
     ok = matrix[np.isfinite(matrix)]
-    big = 10.0 * float(np.max(np.abs(ok))) + 100.0 if ok.size else 1e9     # a failed stop: far worse than any
+    if not ok.size:                          # every score failed: nothing to estimate
+        return math.inf, math.inf, math.inf
+    big = 10.0 * float(np.max(np.abs(ok))) + 100.0                           # a failed stop: far worse than any
     finite = np.where(np.isfinite(matrix), matrix, big)
     import warnings
 
     with warnings.catch_warnings():          # arch's notice about its future default generator
         warnings.simplefilter("ignore", FutureWarning)
+        np.random.seed(seed)                 # arch draws from the global generator despite random_state
         point, interval = rly.get_interval_estimates({"x": finite}, lambda x: np.array([metrics.aggregate_iqm(x)]),
                                                      reps=reps, random_state=np.random.RandomState(seed))
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
@@ -87,6 +90,7 @@ def aggregate(groups: dict[str, list[dict[str, Any]]], reps: int = 2000, seed: i
         m, labels = score_matrix(runs)
         iqm, lo, hi = _iqm_ci(m, reps, seed)
         rows.append({"agent": name, "runs": len(runs), "iqm_over_limit_pct": iqm, "ci95": [lo, hi],
+                     "failed_fraction": float(np.mean(~np.isfinite(m))),
                      "median_per_scenario": dict(zip(labels, np.median(m, axis=0).tolist())),
                      "worst_run_mean_pct": float(np.max(np.mean(m, axis=1)))})
     return rows
@@ -143,11 +147,14 @@ def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    lines = [f"{'agent':<16} {'runs':>4} {'IQM over limit %':>17} {'95 % CI':>17} {'worst run %':>12}"]
+    """The table; a failed score (a stop that slid or never ended) counts as far worse than any, and
+    "failed" gives their share of runs x scenarios: above 25 % the IQM itself rests on failures."""
+    lines = [f"{'agent':<16} {'runs':>4} {'IQM over limit %':>17} {'95 % CI':>17} {'worst run %':>12} {'failed':>7}"]
     for r in rows:
-        ci = "[{:+.2f}, {:+.2f}]".format(*r["ci95"])
-        lines.append(f"{r['agent']:<16} {r['runs']:>4} {r['iqm_over_limit_pct']:>+17.2f} {ci:>17} "
-                     f"{r['worst_run_mean_pct']:>+12.2f}")
+        ci = "[{:+.2f}, {:+.2f}]".format(*r["ci95"]) if math.isfinite(r["ci95"][1]) else "-"
+        iqm = f"{r['iqm_over_limit_pct']:+.2f}" if math.isfinite(r["iqm_over_limit_pct"]) else "all fail"
+        lines.append(f"{r['agent']:<16} {r['runs']:>4} {iqm:>17} {ci:>17} "
+                     f"{r['worst_run_mean_pct']:>+12.2f} {100 * r.get('failed_fraction', 0.0):>6.0f}%")
     return "\n".join(lines)
 
 
@@ -178,7 +185,16 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(rows))
     data = curves(groups)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "aggregate.json").write_text(json.dumps({"rows": rows, "curves": data}, indent=1))
+    def finite(x):                           # JSON has no infinity: a failed score is written as null
+        if isinstance(x, float):
+            return x if math.isfinite(x) else None
+        if isinstance(x, dict):
+            return {k: finite(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [finite(v) for v in x]
+        return x
+
+    (args.out / "aggregate.json").write_text(json.dumps(finite({"rows": rows, "curves": data}), indent=1))
     written = [args.out / "aggregate.json"]
     if data:
         written.append(plot_curves(data, args.out / "learning_curves.png"))

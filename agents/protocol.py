@@ -7,7 +7,11 @@ report on a held-out test set that neither training nor the choice saw.
 
 Training draws its scenarios from the envs' own random streams, which never take these seeds, so the
 profiles and wet-rail starts of both sets are unseen. The score is the distance over the adhesion
-limit (%) of each episode (None when the train did not stop), as in the evaluation table.
+limit (%) of each episode, as in the evaluation table; an episode *fails* (None, scored +inf) when the
+train did not stop or when a wheel slid (the env's definition: locked for 0.1 s above 3 m/s), because
+the task is the shortest stop without sliding, and a sliding stop would otherwise rank by its distance
+alone (it did: SAC's all-wheels-sliding stops at about +60 % once outranked its clean ones).
+``test.json`` also lists which episodes slid.
 ``ProtocolCallback`` evaluates the model every ``eval_freq`` steps on the validation set, writes the
 curve to ``eval/validation.json`` and keeps the best checkpoint; :func:`test_run` scores that
 checkpoint on the test set into ``test.json`` (what ``python -m agents.aggregate`` reads).
@@ -44,14 +48,17 @@ def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> 
     from .evaluation import run_episode
 
     by_label: dict[str, list] = {}
+    slid: dict[str, list] = {}
     for case in cases:
         env = gym.make(env_id, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
         try:
             r = run_episode(env, agent, case["seed"], record_every=10**9)
         finally:
             env.close()
-        by_label.setdefault(_label(case), []).append(r.over_limit_pct)
-    return {"scenarios": list(by_label), "over_limit_pct": list(by_label.values())}
+        sliding = any(t is not None for t in r.lock_time_s)
+        by_label.setdefault(_label(case), []).append(None if sliding else r.over_limit_pct)
+        slid.setdefault(_label(case), []).append(sliding)
+    return {"scenarios": list(by_label), "over_limit_pct": list(by_label.values()), "slid": list(slid.values())}
 
 
 def _mean(per_scenario: list[list]) -> float:

@@ -489,3 +489,13 @@ def test_protocol_callback_of_a_resumed_run_continues_its_validation_curve(tmp_p
     cb = ProtocolCallback(tmp_path, 100)
     assert cb.curve == saved and cb._last == 200
     assert ProtocolCallback(tmp_path / "fresh", 100).curve["timesteps"] == []
+
+
+def test_protocol_scores_a_sliding_stop_as_failed():
+    from agents.protocol import evaluate_cases
+
+    cases = [{"initial_speed_mps": 30.0, "rail": "dry", "seed": 5}]
+    res = evaluate_cases(ConstantTorque(25e3), cases, env_id="HSBrakeFast-v0")         # locks every wheel
+    clean = evaluate_cases(ConstantTorque(4e3), cases, env_id="HSBrakeFast-v0")
+    assert res["slid"] == [[True]] and res["over_limit_pct"] == [[None]]
+    assert clean["slid"] == [[False]] and clean["over_limit_pct"][0][0] > 0

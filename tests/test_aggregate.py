@@ -69,3 +69,21 @@ def test_a_run_without_a_stop_scores_worst_not_nan(tmp_path):
     (tmp_path / "seed_3" / "test.json").write_text(json.dumps(t))
     row = aggregate({"a": load_runs(sorted(tmp_path.iterdir()))}, reps=300)[0]
     assert np.isfinite(row["iqm_over_limit_pct"]) and row["iqm_over_limit_pct"] == pytest.approx(4.0, abs=0.5)
+
+
+def test_an_agent_whose_every_score_failed_is_reported_as_failing_not_as_a_number():
+    from agents.aggregate import _iqm_ci, format_table
+
+    m = np.full((3, 2), np.inf)
+    assert _iqm_ci(m, 100, 0) == (np.inf, np.inf, np.inf)
+    row = {"agent": "slides", "runs": 3, "iqm_over_limit_pct": np.inf, "ci95": [np.inf, np.inf],
+           "worst_run_mean_pct": np.inf, "failed_fraction": 1.0}
+    line = format_table([row]).splitlines()[1]
+    assert "all fail" in line and "100%" in line
+
+
+def test_the_bootstrap_is_deterministic():
+    from agents.aggregate import _iqm_ci
+
+    m = np.random.default_rng(3).normal(5.0, 1.0, size=(5, 4))
+    assert _iqm_ci(m, 300, 0) == _iqm_ci(m, 300, 0)
