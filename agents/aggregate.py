@@ -136,7 +136,9 @@ def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
         ax.plot(c["timesteps"], c["iqm"], label=name)
         ax.fill_between(c["timesteps"], c["ci_low"], c["ci_high"], alpha=0.25)
     ax.set_xlabel("env steps")
-    ax.set_yscale("log")                 # learned agents at +7 % and reward-only ones at +50 % on one axis
+    shown = [v for c in curve_data.values() for v in c["ci_low"] + c["iqm"] if math.isfinite(v)]
+    if shown and min(shown) > 0:
+        ax.set_yscale("log")             # learned agents at +7 % and reward-only ones at +50 % on one axis
     ax.set_ylabel("distance over the adhesion limit (%)\nIQM, 95 % CI (validation set)")
     ax.legend(fontsize=8)
     fig.tight_layout()

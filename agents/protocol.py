@@ -143,17 +143,22 @@ def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | 
     return res
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m agents.protocol AGENT --out DIR``: score any agent of evaluate.py (a baseline, or a
-    run folder) on the test set into ``DIR/test.json``, so that ``agents.aggregate`` can set it beside
-    the learned runs (a deterministic baseline is one run)."""
+def build_parser():
     import argparse
-    import sys
 
     p = argparse.ArgumentParser(prog="python -m agents.protocol", description=main.__doc__)
     p.add_argument("agent", help="an agent name of evaluate.py or a run folder")
     p.add_argument("--out", type=Path, required=True)
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.protocol AGENT --out DIR``: score any agent of evaluate.py (a baseline, or a
+    run folder) on the test set into ``DIR/test.json``, so that ``agents.aggregate`` can set it beside
+    the learned runs (a deterministic baseline is one run)."""
+    import sys
+
+    args = build_parser().parse_args(argv)
     from .registry import make_agent
 
     try:
