@@ -14,6 +14,15 @@ from typing import Any
 import numpy as np
 
 
+def bound_batch(agent: Any, observation, dtype) -> tuple[np.ndarray, bool]:
+    """(observations as a batch (n, ...), whether one observation came) for a bound agent's predict."""
+    if agent.env is None:
+        raise RuntimeError(f"{type(agent).__name__}.bind(env) must be called before predict()")
+    obs = np.asarray(observation, dtype=dtype)
+    single = obs.ndim == 1
+    return (obs[None] if single else obs), single
+
+
 class Agent(ABC):
     """Anything with SB3's predict signature; ``name`` labels it in tables."""
 
@@ -51,11 +60,7 @@ class Controller(Agent):
         """Torques (N m, 4) for one environment from its decoded observation."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        if self.env is None:
-            raise RuntimeError(f"{type(self).__name__}.bind(env) must be called before predict()")
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        batch = obs[None] if single else obs
+        batch, single = bound_batch(self, observation, np.float64)
         n = batch.shape[0]
         if state is None or len(state) != n:
             state = [self.initial_memory() for _ in range(n)]
@@ -69,3 +74,39 @@ class Controller(Agent):
             q = {k: v[i] for k, v in decoded.items()}
             actions[i] = self.env.torque_to_action(self.torques(q, state[i]))
         return (actions[0] if single else actions), state
+
+
+class LoopAgent(Agent):
+    """A trained policy wrapped in a per-environment loop that turns its output into the four torques
+    (creep targets through the PI law, rates through the integrator): SB3's predict protocol, the loop's
+    state (n, 4) in ``state``, restarted at ``episode_start`` with ``initial_value``. Subclasses set
+    ``initial_value`` and implement :meth:`act`."""
+
+    initial_value = 0.0
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy              # agents.rl.RLAgent: features and normalisation, then the model
+        self.name = policy.name
+        self.env = None
+
+    def bind(self, env: Any) -> "LoopAgent":
+        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        self.policy.bind(env)
+        return self
+
+    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
+        """Nothing to prepare: the loop's state lives in ``state`` and restarts at ``episode_start``."""
+
+    @abstractmethod
+    def act(self, batch: np.ndarray, state: np.ndarray, deterministic: bool) -> np.ndarray:
+        """The env's actions (n, 4) for a batch of observations; advances ``state`` in place."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        batch, single = bound_batch(self, observation, np.float32)
+        n = batch.shape[0]
+        if state is None or np.shape(state) != (n, 4):
+            state = np.full((n, 4), float(self.initial_value))
+        if episode_start is not None:
+            state[np.atleast_1d(episode_start).astype(bool)] = self.initial_value
+        env_action = self.act(batch, state, deterministic)
+        return (env_action[0] if single else env_action), state

@@ -15,6 +15,8 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
+from .base import LoopAgent
+
 __all__ = ["CREEP_TARGET_MAX", "creep_pi_torques", "targets_from_action", "VecCreepTargets", "CreepTargetAgent"]
 
 CREEP_TARGET_MAX = 0.12
@@ -80,37 +82,15 @@ class VecCreepTargets(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
-class CreepTargetAgent:
+class CreepTargetAgent(LoopAgent):
     """A trained creep-target policy with the inner loop, speaking torques to the standard env
-    (SB3's predict protocol; per-env loop state in ``state``)."""
+    (SB3's predict protocol; the PI integrals live in ``state``)."""
 
-    def __init__(self, policy: Any) -> None:
-        self.policy = policy              # agents.rl.RLAgent: features and normalisation, then the model
-        self.name = policy.name
-        self.env = None
+    initial_value = INITIAL_TORQUE_NM
 
-    def bind(self, env: Any) -> "CreepTargetAgent":
-        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
-        self.policy.bind(env)
-        return self
-
-    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
-        """Nothing to prepare: the loop's state lives in ``state`` and restarts at ``episode_start``."""
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        if self.env is None:
-            raise RuntimeError("CreepTargetAgent.bind(env) must be called before predict()")
-        obs = np.asarray(observation, dtype=np.float32)
-        single = obs.ndim == 1
-        batch = obs[None] if single else obs
-        n = batch.shape[0]
-        if state is None or np.shape(state) != (n, 4):
-            state = np.full((n, 4), INITIAL_TORQUE_NM)
-        if episode_start is not None:
-            state[np.atleast_1d(episode_start).astype(bool)] = INITIAL_TORQUE_NM
+    def act(self, batch: np.ndarray, state: np.ndarray, deterministic: bool) -> np.ndarray:
         action, _ = self.policy.predict(batch, None, None, deterministic)
         q = self.env.decode_observation(batch)
         torques = creep_pi_torques(targets_from_action(action), q["wheel_speed_rad_s"], q["train_speed_mps"], state,
                                    self.env.wheel_radius_m, self.env.control_interval_s, self.env.max_torque_nm)
-        env_action = np.clip(2.0 * torques / self.env.max_torque_nm - 1.0, -1.0, 1.0).astype(np.float32)
-        return (env_action[0] if single else env_action), state
+        return np.clip(2.0 * torques / self.env.max_torque_nm - 1.0, -1.0, 1.0).astype(np.float32)

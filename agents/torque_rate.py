@@ -24,6 +24,8 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
+from .base import LoopAgent
+
 __all__ = ["DEFAULT_RATE_NM_S", "DEFAULT_INITIAL_TORQUE_NM", "RateLaw", "rate_settings", "rate_commands",
            "VecTorqueRate", "TorqueRateAgent"]
 
@@ -112,39 +114,18 @@ class VecTorqueRate(VecEnvWrapper):
         return _with_command(obs, self.command, self.max_torque), rewards, dones, infos
 
 
-class TorqueRateAgent:
+class TorqueRateAgent(LoopAgent):
     """A trained torque-rate policy with its integrator, speaking torques to the standard env (SB3's
     predict protocol; the per-env commands live in ``state`` and restart at ``episode_start``)."""
 
     def __init__(self, policy: Any, rate_nm_s: float, initial_torque_nm: float,
                  release_nm_per_s: float | None = None) -> None:
-        self.policy = policy              # agents.rl.RLAgent: features and normalisation, then the model
-        self.name = policy.name
+        super().__init__(policy)
         self.rate = float(rate_nm_s)
         self.release = self.rate if release_nm_per_s is None else float(release_nm_per_s)
-        self.initial = float(initial_torque_nm)
-        self.env = None
+        self.initial = self.initial_value = float(initial_torque_nm)
 
-    def bind(self, env: Any) -> "TorqueRateAgent":
-        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
-        self.policy.bind(env)
-        return self
-
-    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
-        """Nothing to prepare: the commands live in ``state`` and restart at ``episode_start``."""
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        if self.env is None:
-            raise RuntimeError("TorqueRateAgent.bind(env) must be called before predict()")
-        obs = np.asarray(observation, dtype=np.float32)
-        single = obs.ndim == 1
-        batch = obs[None] if single else obs
-        n = batch.shape[0]
-        if state is None or np.shape(state) != (n, 4):
-            state = np.full((n, 4), self.initial)
-        if episode_start is not None:
-            state[np.atleast_1d(episode_start).astype(bool)] = self.initial
+    def act(self, batch: np.ndarray, state: np.ndarray, deterministic: bool) -> np.ndarray:
         action, _ = self.policy.predict(_with_command(batch, state, self.env.max_torque_nm), None, None, deterministic)
-        env_action = rate_commands(action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm,
-                                   self.release)
-        return (env_action[0] if single else env_action), state
+        return rate_commands(action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm,
+                             self.release)
