@@ -163,6 +163,18 @@ def warm_start(model, env, pretrain_cfg: dict[str, Any], seed: int, out: Path) -
           f"actor mse {losses['actor_mse']:.4f}, critic mse {losses['critic_mse']:.4f}")
 
 
+def run_command(cmd: list[str], threads: str, cwd: Path | None = None) -> tuple[int, str]:
+    """Run one seed's train.py command with ``threads`` numba threads (one torch thread); (exit code,
+    last line of its output). Local processes and Ray tasks both run it."""
+    import os
+    import subprocess as sp
+
+    res = sp.run(cmd, capture_output=True, text=True, cwd=cwd,
+                 env={**os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"})
+    out = (res.stdout + res.stderr).strip()
+    return res.returncode, out.splitlines()[-1] if out else ""
+
+
 def run_seeds(args: argparse.Namespace, argv: list[str]) -> int:
     """``--seeds``: one ordinary run per seed into OUT/seed_S, as child processes of this script
     (``--jobs`` at a time, the cores shared out between them) or as Ray tasks (``--ray``)."""
@@ -191,13 +203,8 @@ def run_seeds(args: argparse.Namespace, argv: list[str]) -> int:
     if args.ray is not None:
         results = _run_on_ray(commands, args.ray, threads)
     else:
-        def run(cmd: list[str]) -> tuple[int, str]:
-            res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
-                                 env={**os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"})
-            return res.returncode, (res.stdout + res.stderr).strip().splitlines()[-1] if (res.stdout + res.stderr).strip() else ""
-
         with ThreadPoolExecutor(max_workers=jobs) as ex:
-            results = list(ex.map(run, commands))
+            results = list(ex.map(lambda cmd: run_command(cmd, threads, ROOT), commands))
     failed = 0
     for seed, (code, last) in zip(args.seeds, results):
         print(f"seed {seed}: {'ok' if code == 0 else f'failed ({code})'}: {last}")
@@ -213,18 +220,9 @@ def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[t
     ray, started = connect(address, prefix="train.py: ",
                            runtime_env={"working_dir": str(ROOT), "excludes": ["runs", "results", ".git"]})
 
-    @ray.remote(num_cpus=int(threads))
-    def run(cmd: list[str]) -> tuple[int, str]:
-        import os as _os
-        import subprocess as _sp
-
-        res = _sp.run(cmd, capture_output=True, text=True,
-                      env={**_os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"})
-        out = (res.stdout + res.stderr).strip()
-        return res.returncode, out.splitlines()[-1] if out else ""
-
+    run = ray.remote(num_cpus=int(threads))(run_command)     # in the task's working dir, Ray's copy of ROOT
     try:
-        return ray.get([run.remote(c) for c in commands])
+        return ray.get([run.remote(c, threads) for c in commands])
     finally:
         if started:
             ray.shutdown()
@@ -243,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
-    from agents.protocol import VALIDATION, ProtocolCallback, test_run
+    from agents.protocol import VALIDATION, ProtocolCallback, overall_mean_pct, test_run
     from agents.training import ProgressBar, SaveNormalization, make_training_env, policy_kwargs_from
     from brake_env.studies.runner import warm_numba_cache
 
@@ -291,11 +289,11 @@ def main(argv: list[str] | None = None) -> int:
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
     if cfg.get("policy") == "WheelSharedPolicy":
+        from agents.vec_env import observation_structure
         from agents.wheel_policy import WheelSharedPolicy, wheel_layout
 
         cfg["policy"] = WheelSharedPolicy
-        structure = getattr(env, "structure", None) or env.get_attr("observation_structure", [0])[0]
-        cfg["policy_kwargs"].update(wheel_layout(structure))
+        cfg["policy_kwargs"].update(wheel_layout(observation_structure(env)))
     algo_cls = {"ppo": PPO, "sac": SAC, "learned": PPO}[args.algo]
     if resume:
         model = algo_cls.load(resume[0], env=env, device=args.device)
@@ -334,9 +332,9 @@ def main(argv: list[str] | None = None) -> int:
     eval_env.close()
     if protocol:
         res = test_run(out, limit=protocol.get("test"))
-        vals = [np.inf if v is None else v for eps in res["over_limit_pct"] for v in eps]
-        print(f"test: {len(vals)} held-out episodes, mean distance over the adhesion limit {np.mean(vals):+.2f} % "
-              f"(checkpoint {res['checkpoint']}); {out / 'test.json'}")
+        n = sum(len(eps) for eps in res["over_limit_pct"])
+        print(f"test: {n} held-out episodes, mean distance over the adhesion limit "
+              f"{overall_mean_pct(res['over_limit_pct']):+.2f} % (checkpoint {res['checkpoint']}); {out / 'test.json'}")
     return 0
 
 

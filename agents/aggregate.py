@@ -30,14 +30,26 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["load_runs", "score_matrix", "aggregate", "curves", "main"]
+__all__ = ["mean_pct", "json_safe", "load_runs", "score_matrix", "aggregate", "curves", "main"]
 
 FAIL_PCT = math.inf
 
 
-def _mean_pct(values: list[float | None]) -> float:
+def mean_pct(values: list[float | None]) -> float:
+    """Mean distance over the limit (%) of episodes, a failed one (None) counting as +inf."""
     vals = [FAIL_PCT if v is None else float(v) for v in values]
     return float(np.mean(vals)) if vals else math.nan
+
+
+def json_safe(x: Any) -> Any:
+    """``x`` with every non-finite float as None: JSON has no infinity, and a failed score is null."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    return x
 
 
 def load_runs(folders: list[Path]) -> list[dict[str, Any]]:
@@ -61,7 +73,7 @@ def score_matrix(runs: list[dict[str, Any]]) -> tuple[np.ndarray, list[str]]:
     for r in runs:
         if list(r["test"]["scenarios"]) != labels:
             raise ValueError(f"{r['folder']}: its test scenarios differ from {runs[0]['folder']}'s")
-    return np.array([[_mean_pct(eps) for eps in r["test"]["over_limit_pct"]] for r in runs]), labels
+    return np.array([[mean_pct(eps) for eps in r["test"]["over_limit_pct"]] for r in runs]), labels
 
 
 def _iqm_ci(matrix: np.ndarray, reps: int, seed: int) -> tuple[float, float, float]:
@@ -187,16 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(rows))
     data = curves(groups)
     args.out.mkdir(parents=True, exist_ok=True)
-    def finite(x):                           # JSON has no infinity: a failed score is written as null
-        if isinstance(x, float):
-            return x if math.isfinite(x) else None
-        if isinstance(x, dict):
-            return {k: finite(v) for k, v in x.items()}
-        if isinstance(x, list):
-            return [finite(v) for v in x]
-        return x
-
-    (args.out / "aggregate.json").write_text(json.dumps(finite({"rows": rows, "curves": data}), indent=1))
+    (args.out / "aggregate.json").write_text(json.dumps(json_safe({"rows": rows, "curves": data}), indent=1))
     written = [args.out / "aggregate.json"]
     if data:
         written.append(plot_curves(data, args.out / "learning_curves.png"))

@@ -20,14 +20,15 @@ checkpoint on the test set into ``test.json`` (what ``python -m agents.aggregate
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["VALIDATION", "TEST", "evaluate_cases", "ProtocolCallback", "test_run"]
+from .aggregate import json_safe, mean_pct
+
+__all__ = ["VALIDATION", "TEST", "evaluate_cases", "overall_mean_pct", "ProtocolCallback", "test_run"]
 
 ENV_ID = "HSBrake-v0"
 VALIDATION = [{"initial_speed_mps": v, "rail": r, "seed": 10_000 + k}
@@ -61,9 +62,9 @@ def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> 
     return {"scenarios": list(by_label), "over_limit_pct": list(by_label.values()), "slid": list(slid.values())}
 
 
-def _mean(per_scenario: list[list]) -> float:
-    vals = [np.inf if v is None else v for eps in per_scenario for v in eps]
-    return float(np.mean(vals))
+def overall_mean_pct(per_scenario: list[list]) -> float:
+    """Mean over every episode of every scenario, a failed one counting as +inf."""
+    return mean_pct([v for eps in per_scenario for v in eps])
 
 
 class ProtocolCallback(BaseCallback):
@@ -109,9 +110,8 @@ class ProtocolCallback(BaseCallback):
         c = self.curve
         c["timesteps"].append(steps)
         c["scenarios"] = res["scenarios"]
-        c["over_limit_pct"].append([float(np.mean([np.inf if v is None else v for v in eps]))
-                                    for eps in res["over_limit_pct"]])
-        score = _mean(res["over_limit_pct"])
+        c["over_limit_pct"].append([mean_pct(eps) for eps in res["over_limit_pct"]])
+        score = overall_mean_pct(res["over_limit_pct"])
         best = c["best"]
         best_score = np.inf if best is None or best["mean_over_limit_pct"] is None else best["mean_over_limit_pct"]
         if best is None or score < best_score:
@@ -120,8 +120,7 @@ class ProtocolCallback(BaseCallback):
             c["best"] = {"timesteps": steps, "mean_over_limit_pct": score, "model": path.name, "env": self.env_id}
         elif len(c["timesteps"]) > 1 and c["timesteps"][-2] != c["best"]["timesteps"]:
             self._remove(c["timesteps"][-2])
-        text = json.dumps(c, indent=1).replace("Infinity", "null")
-        (self.folder / "validation.json").write_text(text)
+        (self.folder / "validation.json").write_text(json.dumps(json_safe(c), indent=1))
 
     def _remove(self, steps: int) -> None:
         for name in (f"model_{steps}_steps.zip", f"model_vecnormalize_{steps}_steps.pkl"):
@@ -169,9 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     res.update({"agent": args.agent})
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "test.json").write_text(json.dumps(res, indent=1))
-    vals = [np.inf if v is None else v for eps in res["over_limit_pct"] for v in eps]
-    print(f"{args.agent}: {len(vals)} test episodes, mean distance over the adhesion limit {np.mean(vals):+.2f} %; "
-          f"{args.out / 'test.json'}", file=sys.stdout)
+    n = sum(len(eps) for eps in res["over_limit_pct"])
+    print(f"{args.agent}: {n} test episodes, mean distance over the adhesion limit "
+          f"{overall_mean_pct(res['over_limit_pct']):+.2f} %; {args.out / 'test.json'}", file=sys.stdout)
     return 0
 
 

@@ -35,21 +35,22 @@ def learned_checkpoint() -> Path:
     """The shipped ``learned`` agent (:func:`best_checkpoint` of agents/policies/learned)."""
     return best_checkpoint(LEARNED_RUNS)
 NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle",
-         "ppo, sac (learned from the reward alone, on torque rates)", "learned (creep targets over the PI loop)",
+         "ppo, sac (learned from the reward alone, on the torques)", "learned (creep targets over the PI loop)",
          "ppo-imitation (the behaviour clone of slip-pi)",
          "PATH (a run folder or model .zip)")
 
 
-RULE_BASED = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "sac", "learned",
-              "ppo-imitation")
+FIXED_NAMES = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "sac", "learned",
+               "ppo-imitation")     # the named agents: the baselines and the shipped learned ones
 
 
 def check_agent_name(name: str) -> None:
     """Raise ValueError / FileNotFoundError for a name :func:`make_agent` would refuse, without
     building the agent (no model is loaded, so no torch state exists before worker processes fork)."""
-    if name.startswith("constant:") or name in RULE_BASED:
-        if name.startswith("constant:"):
-            make_agent(name)
+    if name in FIXED_NAMES:
+        return
+    if name.startswith("constant:"):
+        make_agent(name)              # cheap: it only parses the torque
         return
     path = Path(name)
     if path.exists() or "/" in name or name.endswith(".zip"):
@@ -78,16 +79,10 @@ def make_agent(name: str) -> Agent:
         return SlipPI()
     if name == "creep-oracle":
         return CreepOracle()
-    if name in SHIPPED_RUNS:
+    if name in SHIPPED_RUNS or name == "ppo-imitation":
         from .rl import load
 
-        agent = load(best_checkpoint(SHIPPED_RUNS[name]))
-        agent.name = name
-        return agent
-    if name == "ppo-imitation":
-        from .rl import load
-
-        agent = load(IMITATION_POLICY)
+        agent = load(best_checkpoint(SHIPPED_RUNS[name]) if name in SHIPPED_RUNS else IMITATION_POLICY)
         agent.name = name
         return agent
     path = Path(name)

@@ -21,7 +21,14 @@ from brake_env.vector import HSBrakeVectorEnv
 
 from .features import creep_features
 
-__all__ = ["BatchedVecEnv", "VecCreepFeatures", "make_batched_vec_env"]
+__all__ = ["BatchedVecEnv", "VecCreepFeatures", "make_batched_vec_env", "observation_structure"]
+
+
+def observation_structure(venv: VecEnv) -> dict[str, slice]:
+    """The named slices of a VecEnv's observations: those of the outermost wrapper that appended its own
+    (its ``structure``: the torque-rate commands, the creep features), else the HSBrake env's."""
+    inner = getattr(venv, "structure", None)
+    return dict(inner if inner is not None else venv.get_attr("observation_structure", [0])[0])
 
 
 class BatchedVecEnv(VecEnv):
@@ -103,8 +110,7 @@ class VecCreepFeatures(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv) -> None:
         base = venv.observation_space
-        inner = getattr(venv, "structure", None)        # a wrapper below that appended its own slices
-        self.structure = dict(inner if inner is not None else venv.get_attr("observation_structure", [0])[0])
+        self.structure = observation_structure(venv)
         self.wheel_radius_m = float(venv.get_attr("wheel_radius_m", [0])[0])
         n = base.shape[0]
         self._base_structure = dict(self.structure)
