@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
     from agents.protocol import VALIDATION, ProtocolCallback, overall_mean_pct, test_run
-    from agents.training import ProgressBar, SaveNormalization, make_training_env, policy_kwargs_from
+    from agents.training import ProgressBar, SaveNormalization, make_training_env, policy_kwargs_from, schedule_from
     from brake_env.studies.runner import warm_numba_cache
 
     out: Path = args.out
@@ -285,9 +285,15 @@ def main(argv: list[str] | None = None) -> int:
     initial_action = cfg.pop("initial_action", None)
     pretrain_cfg = cfg.pop("pretrain", None)
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
-                "num_threads", "action", "torque_rate"):
+                "num_threads", "action", "torque_rate", "wheel_agents", "shared_action"):
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
+    try:
+        for key in ("learning_rate", "clip_range"):
+            if key in cfg:
+                cfg[key] = schedule_from(key, cfg[key])
+    except ValueError as err:
+        raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     if cfg.get("policy") == "WheelSharedPolicy":
         from agents.vec_env import observation_structure
         from agents.wheel_policy import WheelSharedPolicy, wheel_layout

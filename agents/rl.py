@@ -11,6 +11,8 @@ import yaml
 
 from .base import Agent
 from .features import creep_features
+from .vec_env import share_action
+from .wheel_agents import wheel_observations
 
 __all__ = ["RLAgent", "load"]
 
@@ -63,8 +65,10 @@ class RLAgent(Agent):
     ``path``: a run folder (model.zip, vecnormalize.pkl, config.yml) or any model .zip the run wrote
     (checkpoints/model_N_steps.zip, eval/best_model.zip): the run's config.yml is found beside it or
     one folder up, and the normalisation saved with that model is used. The observation goes through
-    the same steps as in training: creep features (if configured), then the saved VecNormalize
-    statistics (frozen).
+    the same steps as in training: creep features (if configured), the split into one row per wheel
+    (``wheel_agents``, whose four answers are stacked back into the env's action), then the saved
+    VecNormalize statistics (frozen); a policy with one action for the four wheels (``shared_action``) has
+    it repeated for each.
     """
 
     def __init__(self, path: str | Path, which: str = "model") -> None:
@@ -80,6 +84,8 @@ class RLAgent(Agent):
         self.features = hyper.get("features")
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
+        self.wheel_agents = bool(hyper.get("wheel_agents", False))
+        self.shared_action = bool(hyper.get("shared_action", False))
         self.model = {"ppo": PPO, "sac": SAC, "learned": PPO}[self.algo].load(model_path, device="cpu")
         self.obs_rms = None
         if norm_path is not None:
@@ -103,11 +109,24 @@ class RLAgent(Agent):
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
             feats = creep_features(obs, self.env.observation_structure, self.env.wheel_radius_m).astype(np.float32)
+            structure = dict(self.env.observation_structure)
+            n = obs.shape[-1]
             obs = np.concatenate([obs, feats], axis=-1)
+            if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
+                structure["creep_estimate"] = slice(n, n + 4)
+                obs = wheel_observations(obs, structure)
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)
         return obs
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        return self.model.predict(self.transform(observation), state, episode_start, deterministic)
+        obs = self.transform(observation)
+        if self.shared_action:                           # one value for the four wheels
+            action, state = self.model.predict(obs, state, episode_start, deterministic)
+            return share_action(action), state
+        if not self.wheel_agents:
+            return self.model.predict(obs, state, episode_start, deterministic)
+        lead = obs.shape[:-2]                            # the four wheel agents answer one row each
+        action, state = self.model.predict(obs.reshape(-1, obs.shape[-1]), state, None, deterministic)
+        return action.reshape(*lead, 4), state

@@ -8,7 +8,7 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
-           "VEC_ENVS"]
+           "VEC_ENVS", "LinearSchedule", "schedule_from"]
 
 import gymnasium as gym
 
@@ -40,6 +40,35 @@ def policy_kwargs_from(raw: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+class LinearSchedule:
+    """``lin_X`` in a config (the RL Zoo's notation): the value falls linearly from X at the start of
+    training to 0 at its end (SB3 passes the remaining progress, 1 -> 0)."""
+
+    def __init__(self, initial: float) -> None:
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"lin_{self.initial:g}"
+
+
+def schedule_from(name: str, value: Any) -> Any:
+    """A config's number, or ``lin_X`` -> :class:`LinearSchedule` (for learning_rate, clip_range)."""
+    if isinstance(value, str):
+        if not value.startswith("lin_"):
+            raise ValueError(f"{name} = {value!r}: must be a number or 'lin_X' (linear from X to 0)")
+        try:
+            initial = float(value[4:])
+        except ValueError:
+            raise ValueError(f"{name} = {value!r}: must be a number or 'lin_X' (linear from X to 0)") from None
+        if not initial > 0.0:
+            raise ValueError(f"{name} = {value!r}: X must be > 0")
+        return LinearSchedule(initial)
+    return value
+
+
 VEC_ENVS = ("batched", "dummy", "subproc")
 
 # the policy's action: the four torques (the env's own action), their bounded rate of change
@@ -66,7 +95,8 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
                       env_kwargs: dict[str, Any] | None = None, normalize_path: Path | None = None):
     """The SB3 VecEnv of a run: the batched simulation (``vec_env: batched``, default; one parallel
     call steps every env), or ``dummy`` / ``subproc``; with episode statistics (VecMonitor), the
-    creep features (``features: creep``) and VecNormalize.
+    creep features (``features: creep``), one agent per wheel (``wheel_agents: true``,
+    :mod:`agents.wheel_agents`) or one action for the four wheels (``shared_action: true``), and VecNormalize.
 
     The training-only reward options (``shaping``, ``terminate_on_lock``) apply to training envs only:
     evaluation sees the env's own reward."""
@@ -105,6 +135,18 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         venv = VecTorqueRate(venv, *rate_settings(cfg.get("torque_rate")))
     if features:
         venv = VecCreepFeatures(venv)
+    if cfg.get("wheel_agents", False) and cfg.get("shared_action", False):
+        raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
+                         "for the four wheels")
+    if cfg.get("wheel_agents", False):
+        from .vec_env import observation_structure
+        from .wheel_agents import VecWheelAgents
+
+        venv = VecWheelAgents(venv, observation_structure(venv))
+    elif cfg.get("shared_action", False):
+        from .vec_env import VecSharedAction
+
+        venv = VecSharedAction(venv)
     norm = dict(cfg.get("normalize", {}))
     if normalize_path is not None:
         venv = VecNormalize.load(str(normalize_path), venv)

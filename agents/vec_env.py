@@ -5,7 +5,8 @@ list of per-env info dicts, the env reset within the step that ended it and its 
 ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]``, ``reset_infos``). :class:`BatchedVecEnv`
 gives that API to the native vector env, so that ``VecNormalize``, ``VecMonitor``, the callbacks and
 ``evaluate_policy`` work on it, and every env's simulation still advances in one parallel call.
-:class:`VecCreepFeatures` appends the creep features (:mod:`agents.features`) to any VecEnv's observations.
+:class:`VecCreepFeatures` appends the creep features (:mod:`agents.features`) to any VecEnv's observations;
+:class:`VecSharedAction` gives the four wheels one action.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from brake_env.vector import HSBrakeVectorEnv
 
 from .features import creep_features
 
-__all__ = ["BatchedVecEnv", "VecCreepFeatures", "make_batched_vec_env", "observation_structure"]
+__all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecSharedAction", "make_batched_vec_env", "observation_structure",
+           "share_action"]
 
 
 def observation_structure(venv: VecEnv) -> dict[str, slice]:
@@ -132,6 +134,35 @@ class VecCreepFeatures(VecEnvWrapper):
             if "terminal_observation" in info:
                 info["terminal_observation"] = self._features(info["terminal_observation"])
         return self._features(obs), rewards, dones, infos
+
+
+class VecSharedAction(VecEnvWrapper):
+    """One action for the four wheels (``shared_action: true`` in a config): the policy outputs one value
+    (one creep target, or one torque command) and every wheel gets it, as ``creep-oracle`` and
+    ``optimal-constant`` do. A one-dimensional action moves all four wheels together, so its exploration
+    changes the train's deceleration four times as much as one wheel's does."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        inner = venv.action_space
+        if inner.shape != (4,):
+            raise ValueError(f"a shared action needs an inner action of 4 (one per wheel), got shape {inner.shape}")
+        super().__init__(venv, action_space=gym.spaces.Box(float(inner.low[0]), float(inner.high[0]), (1,),
+                                                           np.float32))
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(share_action(actions))
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        return self.venv.step_wait()
+
+
+def share_action(action: np.ndarray) -> np.ndarray:
+    """(..., 1) shared actions -> (..., 4), the same value for every wheel."""
+    a = np.asarray(action, dtype=np.float32)
+    return np.repeat(a, 4, axis=-1)
 
 
 def make_batched_vec_env(env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict[str, Any] | None = None,

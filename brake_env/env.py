@@ -252,6 +252,7 @@ class HSBrakeEnv(gym.Env):
         self.lock_termination_deceleration_mps2 = float(lock_termination_deceleration_mps2)
         self._term_names = (*self.weights, "shaping", "lock_termination")
         self.distance_scale_m = float(distance_scale_m)
+        self.creep_allowance = float(creep_allowance)
         self.render_mode = render_mode
         self._sim_options = dict(simulator_options or {})
         self._sim_options.update(actuator_time_constant_s=float(actuator_time_constant_s),

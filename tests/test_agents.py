@@ -499,3 +499,140 @@ def test_protocol_scores_a_sliding_stop_as_failed():
     clean = evaluate_cases(ConstantTorque(4e3), cases, env_id="HSBrakeFast-v0")
     assert res["slid"] == [[True]] and res["over_limit_pct"] == [[None]]
     assert clean["slid"] == [[False]] and clean["over_limit_pct"][0][0] > 0
+
+
+def _wheel_info(rng, locked=(False, False, False, False), creep=(0.02, 0.03, 0.15, 0.01)):
+    return {"locked": np.array(locked), "creep": np.array(creep), "speed_mps": 60.0, "deceleration_mps2": 3.1,
+            "adhesion_force_n": rng.uniform(1e4, 3e4, 4)}
+
+
+def test_wheel_rewards_split_the_env_reward_and_pay_each_wheel_for_its_own_force():
+    """The four shares sum to the step reward exactly; a wheel's own lock and creep terms are its own; with
+    the shaping on, a wheel with more adhesion force gets more, by the shaping's deceleration term."""
+    from agents.wheel_agents import wheel_rewards
+
+    rng = np.random.default_rng(0)
+    w = {"distance": 1.0, "lock": 1.0, "creep": 1.0, "torque_rate": 0.0}
+    for locked in [(False,) * 4, (False, True, False, False)]:
+        info = _wheel_info(rng, locked)
+        r = wheel_rewards(-0.0123, info, 0.01, w, 0.1, 2.5, 1000.0)
+        assert r.shape == (4,) and abs(r.sum() - -0.0123) < 1e-15
+    # equal forces, no penalties: equal shares whatever the shaping
+    info = _wheel_info(rng, creep=(0.02,) * 4)
+    info["adhesion_force_n"] = np.full(4, 2e4)
+    assert np.allclose(wheel_rewards(-0.02, info, 0.01, w, 0.1, 2.5, 1000.0), -0.005, rtol=0, atol=1e-15)
+    # wheel 2 locked: it alone carries its lock term (1 per wheel-second)
+    info["locked"] = np.array([False, False, True, False])
+    r = wheel_rewards(-0.02 - 0.01, info, 0.01, w, 0.1, 2.5, 1000.0)
+    assert np.allclose(r, [-0.005, -0.005, -0.015, -0.005], rtol=0, atol=1e-15)
+    # one wheel brakes harder: its extra share is G (F_i / sum F - 1/4), G = v dt a / (a_ref d_scale)
+    info = _wheel_info(rng, creep=(0.02,) * 4)
+    info["adhesion_force_n"] = np.array([3e4, 1e4, 2e4, 2e4])
+    r = wheel_rewards(0.0, info, 0.01, w, 0.1, 2.5, 1000.0)
+    g = 60.0 * 0.01 * 3.1 / (2.5 * 1000.0)
+    assert np.allclose(r, g * (np.array([3, 1, 2, 2]) / 8 - 0.25), rtol=0, atol=1e-15)
+    # without shaping (an evaluation env), equal shares of the rest
+    assert np.allclose(wheel_rewards(-0.02, info, 0.01, w, 0.1, 0.0, 1000.0), -0.005, rtol=0, atol=1e-15)
+
+
+def test_wheel_agents_wrap_a_batched_env_into_four_agents_per_env():
+    """Agent 4 j + i sees wheel i of env j (its own parts, the train's, its position), steps the inner env
+    with the four agents' actions stacked, and the four rewards sum to the env's reward."""
+    from agents.training import make_training_env
+    from agents.vec_env import observation_structure
+    from agents.wheel_agents import VecWheelAgents, wheel_observations
+
+    cfg = {"features": "creep", "n_envs": 2, "shaping": {"deceleration_mps2": 2.5},
+           "env_kwargs": {"initial_speed_mps": 20.0}}
+    inner = make_training_env("HSBrakeFast-v0", cfg, seed=3, training=True)
+    twin = make_training_env("HSBrakeFast-v0", cfg, seed=3, training=True)
+    venv = VecWheelAgents(twin, observation_structure(twin))
+    st = observation_structure(inner)
+    assert venv.num_envs == 8 and venv.action_space.shape == (1,) and venv.observation_space.shape == (10,)
+    obs_inner, obs = inner.reset(), venv.reset()
+    assert np.array_equal(obs, wheel_observations(obs_inner, st).reshape(8, 10))
+    assert obs[5, 3] == obs_inner[1, st["creep_estimate"]][1]          # agent 5 = env 1, wheel 1: its creep
+    assert np.array_equal(obs[5, 6:], [0, 1, 0, 0])
+    actions = np.array([-0.2, -0.4, -0.6, -0.8], dtype=np.float32)
+    ended = False
+    for _ in range(2000):
+        o_in, r_in, d_in, _ = inner.step(np.tile(actions, (2, 1)))
+        o, r, d, infos = venv.step(np.tile(actions, 2)[:, None])
+        assert np.array_equal(o, wheel_observations(o_in, st).reshape(8, 10))
+        assert np.allclose(r.reshape(2, 4).sum(axis=1), r_in, rtol=1e-5, atol=1e-9)
+        assert np.array_equal(d, np.repeat(d_in, 4))
+        if d_in.any():
+            j = int(np.flatnonzero(d_in)[0])
+            assert infos[4 * j + 2]["terminal_observation"].shape == (10,)
+            ended = True
+            break
+    assert ended, "a 20 m/s stop ends within 20 s"
+    assert venv.get_attr("control_interval_s", [7]) == inner.get_attr("control_interval_s", [1])
+
+
+def test_wheel_agent_recipe_acts_per_wheel_and_reloads_identically(tmp_path):
+    """A learned run with one agent per wheel reloads as a torque agent; each wheel's target depends on its
+    own inputs and the train's only, and a reloaded model gives the same actions."""
+    out, stdout = _train(tmp_path, "learned", 1024, "--set", "n_steps=64", "--set", "batch_size=64",
+                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "wheel_agents=true")
+    assert "trained learned" in stdout
+    from agents.creep_control import CreepTargetAgent
+    from agents.rl import load
+
+    agent = load(out)
+    assert isinstance(agent, CreepTargetAgent) and agent.policy.wheel_agents
+    env = gym.make("HSBrakeFast-v0")
+    agent.bind(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    base, _ = agent.policy.predict(obs)
+    bumped = obs.copy()
+    bumped[env.unwrapped.observation_structure["contact_force"].start + 2] *= 1.5     # wheel 3's contact force
+    moved, _ = agent.policy.predict(bumped)
+    assert base.shape == (4,) and (np.abs(moved - base) > 1e-7).tolist() == [False, False, True, False]
+    batch, _ = agent.policy.predict(np.stack([obs, bumped]))
+    assert np.array_equal(batch, np.stack([base, moved]))
+    a1, _ = agent.predict(obs)
+    a2, _ = load(out).bind(env).predict(obs)
+    assert a1.shape == (4,) and np.array_equal(a1, a2) and env.action_space.contains(a1)
+
+
+def test_shared_action_recipe_gives_every_wheel_one_target_and_reloads_identically(tmp_path):
+    """shared_action: the policy's one output is every wheel's creep target; with wheel_agents it is refused."""
+    out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
+                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "shared_action=true")
+    assert "trained learned" in stdout
+    from agents.rl import load
+
+    agent = load(out)
+    assert agent.policy.model.action_space.shape == (1,)
+    env = gym.make("HSBrakeFast-v0")
+    agent.bind(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    targets, _ = agent.policy.predict(obs)
+    assert targets.shape == (4,) and np.all(targets == targets[0])
+    batch, _ = agent.policy.predict(np.stack([obs, obs]))
+    assert batch.shape == (2, 4) and np.array_equal(batch[1], targets)
+    assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
+    from agents.training import make_training_env
+
+    with pytest.raises(ValueError, match="exclude each other"):
+        make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True, "shared_action": True,
+                                             "shaping": {"deceleration_mps2": 2.5}}, seed=0, training=True)
+
+
+def test_linear_schedules_in_the_rl_zoo_notation():
+    import pickle
+
+    from agents.training import LinearSchedule, schedule_from
+
+    lr = schedule_from("learning_rate", "lin_3e-4")
+    assert isinstance(lr, LinearSchedule) and lr(1.0) == 3e-4 and lr(0.5) == 1.5e-4 and lr(0.0) == 0.0
+    assert pickle.loads(pickle.dumps(lr))(0.25) == lr(0.25)          # SB3 saves it with the model
+    assert schedule_from("learning_rate", 1e-3) == 1e-3
+    for bad in ("lin_", "lin_-1", "cosine_3e-4"):
+        with pytest.raises(ValueError, match="learning_rate"):
+            schedule_from("learning_rate", bad)
