@@ -1,10 +1,14 @@
 # Hyperparameters keyed by env id, then algorithm (RL Baselines3 Zoo style).
 # env_kwargs: the training distribution (passed to gymnasium.make); eval_env_kwargs: the periodic
 # evaluation's scenario (default: the env id's own). policy_kwargs may name activation_fn as a string.
-# learned: PPO choosing per-wheel creep targets every control step for the fixed PI loop of slip-pi
-# (agents/creep_control.py); it starts at slip-pi's 2 % (initial_action), and learns from the reward alone
+# learned: PPO choosing one creep target for the four wheels every control step, for the fixed PI loop of
+# slip-pi (agents/creep_control.py), from the reward alone (docs/agents.md, version 0.4): the shared action
+# (shared_action) moves the four wheels together, gSDE noise held for 10 steps (100 ms) outlasts the
+# actuator's lag, the start is a 3 % target (initial_action), and the learning rate falls linearly to 0
+# over the 100 k steps, which stops the drift that followed the best checkpoint in every constant-rate run
 _learned: &learned
   action: creep_target
+  shared_action: true
   features: creep
   env_kwargs:
     initial_speed_mps: [50.0, 90.0]
@@ -17,21 +21,23 @@ _learned: &learned
   n_steps: 64
   batch_size: 512
   n_epochs: 5
-  learning_rate: 3.0e-4
+  learning_rate: lin_3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: 10
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
-  initial_action: -0.6667
+  initial_action: -0.5
   shaping: {deceleration_mps2: 2.5}
   # no terminate_on_lock: under exploration noise a termination that can never pay makes releasing the
   # trailing wheels the optimum (docs/agents.md, learned-a/-b); the env's own lock term penalises locks
-  protocol: {eval_freq: 50000}
+  protocol: {eval_freq: 12500}
   eval_freq: 1000000000
   n_eval_episodes: 1
-  checkpoint_freq: 100000
+  checkpoint_freq: 50000
 
 HSBrake-v0:
   learned: *learned

@@ -114,12 +114,11 @@ class ProtocolCallback(BaseCallback):
         score = overall_mean_pct(res["over_limit_pct"])
         best = c["best"]
         best_score = np.inf if best is None or best["mean_over_limit_pct"] is None else best["mean_over_limit_pct"]
+        superseded = set(c["timesteps"][-2:-1]) | ({best["timesteps"]} if best is not None else set())
         if best is None or score < best_score:
-            if best is not None:                 # only the best and the latest checkpoints are kept
-                self._remove(best["timesteps"])
             c["best"] = {"timesteps": steps, "mean_over_limit_pct": score, "model": path.name, "env": self.env_id}
-        elif len(c["timesteps"]) > 1 and c["timesteps"][-2] != c["best"]["timesteps"]:
-            self._remove(c["timesteps"][-2])
+        for old in superseded - {c["best"]["timesteps"], steps}:    # only the best and the latest are kept
+            self._remove(old)
         (self.folder / "validation.json").write_text(json.dumps(json_safe(c), indent=1))
 
     def _remove(self, steps: int) -> None:

@@ -449,6 +449,14 @@ def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exac
     assert np.any(state != 6000)
 
 
+def _braking_observation(env):
+    """The observation after 0.3 s of uneven braking (a different torque per wheel), from seed 0."""
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    return obs
+
+
 def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
     """Each wheel's action depends on its own inputs and the train's only; a saved model gives the same actions."""
     import torch
@@ -464,9 +472,7 @@ def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
     assert isinstance(policy, WheelSharedPolicy)
     env = gym.make("HSBrakeFast-v0")
     agent.bind(env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(30):
-        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    obs = _braking_observation(env)
     x = torch.as_tensor(agent.transform(obs)[None])
     with torch.no_grad():
         base = policy.get_distribution(x).distribution.mean
@@ -489,6 +495,36 @@ def test_protocol_callback_of_a_resumed_run_continues_its_validation_curve(tmp_p
     cb = ProtocolCallback(tmp_path, 100)
     assert cb.curve == saved and cb._last == 200
     assert ProtocolCallback(tmp_path / "fresh", 100).curve["timesteps"] == []
+
+
+def test_protocol_callback_keeps_only_the_best_and_the_latest_checkpoint(tmp_path, monkeypatch):
+    """Whatever the order of the validation scores, the eval folder ends with the best and the latest."""
+    import agents.protocol as protocol
+    import agents.rl
+
+    scores = iter([5.0, 11.0, 7.0, 3.0, 4.0, 2.0, 6.0, 8.0])
+
+    class Model:
+        num_timesteps = 0
+
+        def save(self, path):
+            Path(path).write_text("model")
+
+        def get_vec_normalize_env(self):
+            return None
+
+    monkeypatch.setattr(agents.rl, "load", lambda path: None)
+    monkeypatch.setattr(protocol, "evaluate_cases",
+                        lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[next(scores)]]})
+    cb = protocol.ProtocolCallback(tmp_path, 100)
+    cb.model = Model()
+    kept = []
+    for step in range(100, 900, 100):
+        cb.num_timesteps = step
+        cb.evaluate()
+        kept.append(sorted(int(p.name.split("_")[1]) for p in (tmp_path / "eval").glob("model_*_steps.zip")))
+    assert kept == [[100], [100, 200], [100, 300], [400], [400, 500], [600], [600, 700], [600, 800]]
+    assert cb.curve["best"]["timesteps"] == 600
 
 
 def test_protocol_scores_a_sliding_stop_as_failed():
@@ -574,7 +610,8 @@ def test_wheel_agent_recipe_acts_per_wheel_and_reloads_identically(tmp_path):
     """A learned run with one agent per wheel reloads as a torque agent; each wheel's target depends on its
     own inputs and the train's only, and a reloaded model gives the same actions."""
     out, stdout = _train(tmp_path, "learned", 1024, "--set", "n_steps=64", "--set", "batch_size=64",
-                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "wheel_agents=true")
+                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "wheel_agents=true",
+                         "--set", "shared_action=false")
     assert "trained learned" in stdout
     from agents.creep_control import CreepTargetAgent
     from agents.rl import load
@@ -583,9 +620,7 @@ def test_wheel_agent_recipe_acts_per_wheel_and_reloads_identically(tmp_path):
     assert isinstance(agent, CreepTargetAgent) and agent.policy.wheel_agents
     env = gym.make("HSBrakeFast-v0")
     agent.bind(env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(30):
-        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    obs = _braking_observation(env)
     base, _ = agent.policy.predict(obs)
     bumped = obs.copy()
     bumped[env.unwrapped.observation_structure["contact_force"].start + 2] *= 1.5     # wheel 3's contact force
@@ -609,9 +644,7 @@ def test_shared_action_recipe_gives_every_wheel_one_target_and_reloads_identical
     assert agent.policy.model.action_space.shape == (1,)
     env = gym.make("HSBrakeFast-v0")
     agent.bind(env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(30):
-        obs, *_ = env.step(np.array([-0.2, -0.3, -0.4, -0.5], dtype=np.float32))
+    obs = _braking_observation(env)
     targets, _ = agent.policy.predict(obs)
     assert targets.shape == (4,) and np.all(targets == targets[0])
     batch, _ = agent.policy.predict(np.stack([obs, obs]))

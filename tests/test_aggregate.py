@@ -87,3 +87,48 @@ def test_the_bootstrap_is_deterministic():
 
     m = np.random.default_rng(3).normal(5.0, 1.0, size=(5, 4))
     assert _iqm_ci(m, 300, 0) == _iqm_ci(m, 300, 0)
+
+
+def _goal_rows(distances):
+    """An evaluation JSON's rows from {(agent, scenario): distance}; the limit is 1000 m everywhere."""
+    return {"rows": [{"agent": a, "scenario": s, "stopped": True, "braking_distance_m": d,
+                      "locked_duration_s": [0.0] * 4, "over_limit_pct": 100.0 * (d / 1000.0 - 1.0)}
+                     for (a, s), d in distances.items()]}
+
+
+def test_goal_check_judges_each_criterion_on_the_rows():
+    from agents.goals import check_goals, main
+
+    scen = ["70 m/s dry", "70 m/s wet", "70 m/s change"]
+    ref = {("slip-pi", s): 1090.0 for s in scen} | {("creep-oracle", s): d for s, d in zip(scen, (1020.0, 1010.0, 1080.0))}
+    ref |= {("optimal-constant", s): 1200.0 for s in scen}
+    good = dict(ref) | {("learned", "70 m/s dry"): 1025.0, ("learned", "70 m/s wet"): 1015.0,
+                        ("learned", "70 m/s change"): 1060.0}
+    assert all(ok for _, ok, _ in check_goals(_goal_rows(good), "learned", "creep"))
+    # 1.1 % longer than the oracle on wet, and the mean over the limit above +4 %
+    bad = dict(good) | {("learned", "70 m/s wet"): 1021.2, ("learned", "70 m/s change"): 1079.0}
+    res = {c: ok for c, ok, _ in check_goals(_goal_rows(bad), "learned", "creep")}
+    assert not res["within 1 % of creep-oracle on dry and wet rail"]
+    assert res["shorter than creep-oracle on the sudden change"] and not res["mean over the limit at most +4 %"]
+    # the torque goals: 10 % at 70 m/s dry, shorter everywhere, and a locked wheel fails
+    torque = dict(ref) | {("ppo", "70 m/s dry"): 1079.0, ("ppo", "70 m/s wet"): 1150.0, ("ppo", "70 m/s change"): 1190.0}
+    rows = _goal_rows(torque)
+    assert all(ok for _, ok, _ in check_goals(rows, "ppo", "torque"))
+    rows["rows"][-1]["locked_duration_s"] = [0.0, 0.2, 0.0, 0.0]
+    assert [ok for _, ok, _ in check_goals(rows, "ppo", "torque")] == [False, True, True]
+    with pytest.raises(ValueError, match="not in the evaluation"):
+        check_goals(rows, "sac", "torque")
+    with pytest.raises(ValueError, match="kind"):
+        check_goals(rows, "ppo", "rate")
+
+
+def test_goal_check_command_exits_nonzero_on_a_failed_goal(tmp_path, capsys):
+    from agents.goals import main
+
+    scen = ["70 m/s dry"]
+    rows = _goal_rows({("optimal-constant", scen[0]): 1000.0, ("ppo", scen[0]): 950.0})
+    path = tmp_path / "evaluation.json"
+    path.write_text(json.dumps(rows))
+    assert main([str(path), "ppo"]) == 1
+    out = capsys.readouterr().out
+    assert "PASS  shorter than optimal-constant everywhere" in out and "FAIL  at least 10 %" in out

@@ -3,7 +3,7 @@ env: HSBrake-v0
 hyperparameters:
   action: creep_target
   batch_size: 512
-  checkpoint_freq: 100000
+  checkpoint_freq: 50000
   clip_range: 0.2
   ent_coef: 0.0
   env_kwargs:
@@ -21,8 +21,8 @@ hyperparameters:
   features: creep
   gae_lambda: 0.95
   gamma: 0.99
-  initial_action: -0.6667
-  learning_rate: 0.0003
+  initial_action: -0.5
+  learning_rate: lin_3.0e-4
   max_grad_norm: 0.5
   n_envs: 32
   n_epochs: 5
@@ -40,9 +40,12 @@ hyperparameters:
     - 64
     - 64
   protocol:
-    eval_freq: 50000
+    eval_freq: 12500
+  sde_sample_freq: 10
   shaping:
     deceleration_mps2: 2.5
+  shared_action: true
+  use_sde: true
   vec_env: batched
 seed: 3
-timesteps: 200000
+timesteps: 100000

@@ -1,0 +1,111 @@
+"""Issue 8's goals for the learned agents, checked on one evaluation (evaluate.py's JSON).
+
+    python -m agents.goals results/evaluate/evaluation.json learned ppo sac
+
+Two kinds of goal, each judged per scenario on the rows of the evaluation (mean over its episodes):
+
+- ``creep`` (for ``learned``, or any agent given with ``NAME=creep``): never longer than ``slip-pi``;
+  within 1 % of ``creep-oracle`` or shorter on dry and wet rail; shorter than it on the sudden change;
+  a mean over the scenarios of at most +4 % over the adhesion limit; no wheel locked.
+- ``torque`` (for ``ppo`` and ``sac``, or ``NAME=torque``): shorter than ``optimal-constant`` in every
+  scenario, and at least 10 % shorter at 70 m/s dry (the ``ppo`` goal; reported for ``sac`` too); no
+  wheel locked.
+
+The evaluation must contain the reference agents (``slip-pi``, ``creep-oracle``, ``optimal-constant``).
+Prints one line per criterion (PASS / FAIL, with the figures) and exits with 1 if any goal fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["check_goals", "main"]
+
+MEAN_LIMIT_PCT = 4.0
+ORACLE_MARGIN = 0.01
+PPO_MARGIN = 0.10
+KINDS = ("creep", "torque")
+
+
+def _rows(evaluation: dict[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
+    return {(r["agent"], r["scenario"]): r for r in evaluation["rows"]}
+
+
+def _locked(row: dict[str, Any]) -> bool:
+    return (not row["stopped"]) or max(row["locked_duration_s"]) > 0.0
+
+
+def check_goals(evaluation: dict[str, Any], agent: str, kind: str) -> list[tuple[str, bool, str]]:
+    """(criterion, passed, figures) for ``agent`` under the goal ``kind`` ('creep' or 'torque')."""
+    if kind not in KINDS:
+        raise ValueError(f"kind = {kind!r}: must be one of {KINDS}")
+    rows = _rows(evaluation)
+    scenarios = [s for (a, s) in rows if a == agent]
+    if not scenarios:
+        raise ValueError(f"agent {agent!r} is not in the evaluation (agents: {sorted({a for a, _ in rows})})")
+    refs = ("slip-pi", "creep-oracle") if kind == "creep" else ("optimal-constant",)
+    for ref in refs:
+        missing = [s for s in scenarios if (ref, s) not in rows]
+        if missing:
+            raise ValueError(f"the evaluation has no {ref!r} rows for {missing}: evaluate it with {agent!r}")
+    dist = lambda a, s: rows[(a, s)]["braking_distance_m"]
+    out: list[tuple[str, bool, str]] = []
+    locked = [s for s in scenarios if _locked(rows[(agent, s)])]
+    out.append(("no wheel locked, every stop complete", not locked, ", ".join(locked) or "none locked"))
+    if kind == "creep":
+        longer = [f"{s} {dist(agent, s):.1f} > {dist('slip-pi', s):.1f} m" for s in scenarios
+                  if dist(agent, s) > dist("slip-pi", s)]
+        out.append(("never longer than slip-pi", not longer, "; ".join(longer) or "shorter or equal everywhere"))
+        uniform = [s for s in scenarios if not s.endswith("change")]
+        worst = max(uniform, key=lambda s: dist(agent, s) / dist("creep-oracle", s))
+        ratio = dist(agent, worst) / dist("creep-oracle", worst) - 1.0
+        out.append(("within 1 % of creep-oracle on dry and wet rail", ratio <= ORACLE_MARGIN,
+                    f"worst {worst}: {100 * ratio:+.2f} %"))
+        change = [s for s in scenarios if s.endswith("change")]
+        not_shorter = [f"{s} {dist(agent, s):.1f} >= {dist('creep-oracle', s):.1f} m" for s in change
+                       if dist(agent, s) >= dist("creep-oracle", s)]
+        out.append(("shorter than creep-oracle on the sudden change", bool(change) and not not_shorter,
+                    "; ".join(not_shorter) or f"shorter in all {len(change)}"))
+        mean = sum(rows[(agent, s)]["over_limit_pct"] for s in scenarios) / len(scenarios)
+        out.append((f"mean over the limit at most +{MEAN_LIMIT_PCT:g} %", mean <= MEAN_LIMIT_PCT,
+                    f"{mean:+.2f} % over {len(scenarios)} scenarios"))
+    else:
+        longer = [f"{s} {dist(agent, s):.1f} >= {dist('optimal-constant', s):.1f} m" for s in scenarios
+                  if dist(agent, s) >= dist("optimal-constant", s)]
+        out.append(("shorter than optimal-constant everywhere", not longer, "; ".join(longer) or "shorter everywhere"))
+        key = "70 m/s dry"
+        if (agent, key) in rows:
+            gain = 1.0 - dist(agent, key) / dist("optimal-constant", key)
+            out.append(("at least 10 % shorter than optimal-constant at 70 m/s dry", gain >= PPO_MARGIN,
+                        f"{dist(agent, key):.1f} m against {dist('optimal-constant', key):.1f} m ({100 * gain:+.1f} %)"))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("evaluation", type=Path, help="evaluate.py's JSON (results/evaluate/evaluation.json)")
+    p.add_argument("agents", nargs="+", help="NAME (learned -> creep goals, others -> torque goals) or NAME=KIND")
+    args = p.parse_args(argv)
+    evaluation = json.loads(args.evaluation.read_text())
+    failed = False
+    for spec in args.agents:
+        name, _, kind = spec.partition("=")
+        kind = kind or ("creep" if name == "learned" else "torque")
+        try:
+            results = check_goals(evaluation, name, kind)
+        except ValueError as err:
+            raise SystemExit(f"agents.goals: {err}") from None
+        print(f"{name} ({kind} goals)")
+        for criterion, ok, figures in results:
+            print(f"  {'PASS' if ok else 'FAIL'}  {criterion}: {figures}")
+            failed |= not ok
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
