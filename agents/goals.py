@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["check_goals", "main"]
+__all__ = ["build_parser", "check_goals", "main"]
 
 MEAN_LIMIT_PCT = 4.0
 ORACLE_MARGIN = 0.01
@@ -85,12 +85,16 @@ def check_goals(evaluation: dict[str, Any], agent: str, kind: str) -> list[tuple
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agents.goals", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("evaluation", type=Path, help="evaluate.py's JSON (results/evaluate/evaluation.json)")
     p.add_argument("agents", nargs="+", help="NAME (learned -> creep goals, others -> torque goals) or NAME=KIND")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     evaluation = json.loads(args.evaluation.read_text())
     failed = False
     for spec in args.agents:

@@ -63,6 +63,10 @@ def test_every_command_line_parses():
             from agents.aggregate import build_parser as aggregate_parser
 
             aggregate_parser().parse_args(args[3:])
+        elif args[1:3] == ["-m", "agents.goals"]:
+            from agents.goals import build_parser as goals_parser
+
+            goals_parser().parse_args(args[3:])
         elif args[1:3] == ["-m", "agents.protocol"]:
             from agents.protocol import build_parser as protocol_parser
             from agents.registry import check_agent_name
