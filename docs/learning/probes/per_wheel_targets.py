@@ -6,8 +6,8 @@ target on three wheels, and a scaled target on the fourth.
 At 70 m/s (HSBrake-v0, seed 1), with 1.64 % on dry rail and 4.5 % on wet rail for the other wheels, it
 prints the braking distance for the fourth wheel's target at 0.5, 0.75, 1 and 1.25 times that. Measured
 (docs/agents.md, version 0.4), wheel 1: dry 705.8 / 698.5 / 696.9 / 700.2 m, wet 1213.0 / 1200.5 /
-1197.8 / 1200.3 m; wheels 0 and 3 alike. Halving one wheel's target costs at most 1.3 %, so one wheel's
-exploration moves the return by a quarter of what the four wheels' noise does.
+1197.8 / 1200.3 m; wheel 3 within 0.2 % of that, wheel 0 (leading) x 0.5: 712.0 / 1216.3 m. Halving one
+wheel's target costs 1.1-2.2 %, a quarter off 0.2-0.5 %: one wheel's exploration is buried in the others'.
 """
 
 import gymnasium as gym
