@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CreepFeatures", "creep_features"]
+__all__ = ["CreepFeatures", "creep_features", "with_creep_estimate"]
 
 
 def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float) -> np.ndarray:
@@ -26,15 +26,20 @@ def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m:
     return np.clip((ref - wheel) / np.maximum(ref, 0.01), -1.0, 1.0)
 
 
+def with_creep_estimate(structure: dict[str, slice], n: int) -> dict[str, slice]:
+    """The named slices of an ``n``-wide observation once its 4 creep estimates are appended."""
+    out = dict(structure)
+    out["creep_estimate"] = slice(n, n + 4)
+    return out
+
+
 class CreepFeatures(gym.ObservationWrapper):
     """Observation = HSBrakeEnv's observation followed by 4 creep estimates (see the module docstring)."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         base = env.observation_space
-        self.structure = dict(env.unwrapped.observation_structure)
-        n = base.shape[0]
-        self.structure["creep_estimate"] = slice(n, n + 4)
+        self.structure = with_creep_estimate(env.unwrapped.observation_structure, base.shape[0])
         self.wheel_radius_m = env.unwrapped.wheel_radius_m
         self.observation_space = gym.spaces.Box(
             np.concatenate([base.low, np.full(4, -1.0, dtype=np.float32)]),

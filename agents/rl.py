@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from .base import Agent
-from .features import creep_features
+from .features import creep_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
@@ -109,12 +109,10 @@ class RLAgent(Agent):
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
             feats = creep_features(obs, self.env.observation_structure, self.env.wheel_radius_m).astype(np.float32)
-            structure = dict(self.env.observation_structure)
             n = obs.shape[-1]
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
-                structure["creep_estimate"] = slice(n, n + 4)
-                obs = wheel_observations(obs, structure)
+                obs = wheel_observations(obs, with_creep_estimate(self.env.observation_structure, n))
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)

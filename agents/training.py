@@ -105,6 +105,9 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
     from .vec_env import VecCreepFeatures, make_batched_vec_env
 
+    if cfg.get("wheel_agents", False) and cfg.get("shared_action", False):
+        raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
+                         "for the four wheels")
     kwargs = training_env_kwargs(cfg) if training else dict(env_kwargs or {})
     for key, value in list(kwargs.items()):
         if isinstance(value, list):
@@ -135,9 +138,6 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         venv = VecTorqueRate(venv, *rate_settings(cfg.get("torque_rate")))
     if features:
         venv = VecCreepFeatures(venv)
-    if cfg.get("wheel_agents", False) and cfg.get("shared_action", False):
-        raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
-                         "for the four wheels")
     if cfg.get("wheel_agents", False):
         from .vec_env import observation_structure
         from .wheel_agents import VecWheelAgents

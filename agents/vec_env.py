@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
-from .features import creep_features
+from .features import creep_features, with_creep_estimate
 
 __all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecSharedAction", "make_batched_vec_env", "observation_structure",
            "share_action"]
@@ -112,11 +112,9 @@ class VecCreepFeatures(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv) -> None:
         base = venv.observation_space
-        self.structure = observation_structure(venv)
+        self._base_structure = observation_structure(venv)
+        self.structure = with_creep_estimate(self._base_structure, base.shape[0])
         self.wheel_radius_m = float(venv.get_attr("wheel_radius_m", [0])[0])
-        n = base.shape[0]
-        self._base_structure = dict(self.structure)
-        self.structure["creep_estimate"] = slice(n, n + 4)
         space = gym.spaces.Box(np.concatenate([base.low, np.full(4, -1.0, dtype=np.float32)]),
                                np.concatenate([base.high, np.full(4, 1.0, dtype=np.float32)]), dtype=np.float32)
         super().__init__(venv, observation_space=space)

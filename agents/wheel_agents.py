@@ -7,8 +7,8 @@ noise it sees. :class:`VecWheelAgents` turns an SB3 VecEnv of ``N`` HSBrake envs
 appended) into ``4 N`` single-wheel agents that share one policy:
 
 - **observation** of wheel ``i`` (:func:`wheel_observations`): its own wheel speed, contact force,
-  applied torque and creep estimate, the train's speed and deceleration, and a one-hot of the wheel's
-  position (leading and trailing wheels carry different loads);
+  applied torque and creep estimate (and its command under ``action: torque_rate``), the train's speed
+  and deceleration, and a one-hot of the wheel's position (leading and trailing wheels carry different loads);
 - **action**: the wheel's one-dimensional share of the inner action (a creep target, or a torque);
 - **reward** (:func:`wheel_rewards`): the env's step reward ``R`` split so that the four shares sum to
   ``R`` exactly,
@@ -34,32 +34,49 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-__all__ = ["N_WHEELS", "WHEEL_KEYS", "TRAIN_KEYS", "wheel_observations", "wheel_observation_size",
+__all__ = ["N_WHEELS", "WHEEL_KEYS", "TRAIN_KEYS", "wheel_layout", "wheel_observations", "wheel_observation_size",
            "wheel_rewards", "VecWheelAgents"]
 
 N_WHEELS = 4
-WHEEL_KEYS = ("wheel_speed", "contact_force", "torque", "creep_estimate")
+# a wheel's own parts of an observation (those present: "command" only under action: torque_rate) and the
+# train's; REQUIRED are what a wheel agent cannot do without
+WHEEL_KEYS = ("wheel_speed", "contact_force", "torque", "creep_estimate", "command")
 TRAIN_KEYS = ("train_speed", "deceleration")
+REQUIRED = ("wheel_speed", "contact_force", "torque", "creep_estimate", "train_speed", "deceleration")
+
+
+def wheel_layout(structure: dict[str, slice]) -> dict[str, list[list[int]]]:
+    """``wheel_slices`` (4-wide per-wheel blocks) and ``shared_slices`` (the train's) of an observation
+    structure, in its order: the layout of :func:`wheel_observations` and of ``WheelSharedPolicy``."""
+    wheel = [[s.start, s.stop] for k, s in structure.items() if k in WHEEL_KEYS]
+    shared = [[s.start, s.stop] for k, s in structure.items() if k in TRAIN_KEYS]
+    for start, stop in wheel:
+        if stop - start != N_WHEELS:
+            raise ValueError(f"wheel slice [{start}, {stop}) is not {N_WHEELS} wide")
+    return {"wheel_slices": wheel, "shared_slices": shared}
 
 
 def _check_structure(structure: dict[str, slice]) -> None:
-    missing = [k for k in WHEEL_KEYS + TRAIN_KEYS if k not in structure]
+    missing = [k for k in REQUIRED if k not in structure]
     if missing:
         raise ValueError(f"wheel agents need the observation parts {missing} (features: creep, "
                          f"observe_train_speed=True); the observation has {sorted(structure)}")
 
 
-def wheel_observation_size() -> int:
-    return len(WHEEL_KEYS) + len(TRAIN_KEYS) + N_WHEELS
+def wheel_observation_size(structure: dict[str, slice]) -> int:
+    """The width of one wheel agent's observation for an observation ``structure``."""
+    layout = wheel_layout(structure)
+    return len(layout["wheel_slices"]) + sum(b - a for a, b in layout["shared_slices"]) + N_WHEELS
 
 
 def wheel_observations(obs: np.ndarray, structure: dict[str, slice]) -> np.ndarray:
     """(..., n) observations (with the creep features) -> (..., 4, d) per-wheel observations: the wheel's
-    own parts (WHEEL_KEYS), the train's (TRAIN_KEYS), and the wheel's position as a one-hot."""
+    own parts, the train's, and the wheel's position as a one-hot (:func:`wheel_layout`)."""
     _check_structure(structure)
+    layout = wheel_layout(structure)
     o = np.asarray(obs, dtype=np.float32)
-    own = np.stack([o[..., structure[k]] for k in WHEEL_KEYS], axis=-1)                    # (..., 4, k)
-    train = np.concatenate([o[..., structure[k]] for k in TRAIN_KEYS], axis=-1)            # (..., t)
+    own = np.stack([o[..., a:b] for a, b in layout["wheel_slices"]], axis=-1)               # (..., 4, k)
+    train = np.concatenate([o[..., a:b] for a, b in layout["shared_slices"]], axis=-1)      # (..., t)
     train = np.broadcast_to(train[..., None, :], own.shape[:-1] + train.shape[-1:])
     position = np.broadcast_to(np.eye(N_WHEELS, dtype=np.float32), own.shape[:-1] + (N_WHEELS,))
     return np.concatenate([own, train, position], axis=-1)
@@ -98,15 +115,15 @@ class VecWheelAgents(VecEnvWrapper):
         inner = venv.action_space
         if inner.shape != (N_WHEELS,):
             raise ValueError(f"wheel agents need an inner action of 4 (one per wheel), got shape {inner.shape}")
-        d = wheel_observation_size()
-        obs_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
+        self.size = wheel_observation_size(self.structure)
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (self.size,), np.float32)
         act_space = gym.spaces.Box(float(inner.low[0]), float(inner.high[0]), (1,), np.float32)
         super().__init__(venv, obs_space, act_space)
         self.num_envs = N_WHEELS * venv.num_envs          # SB3 sizes its buffers by the agents
         self.reset_infos = [{} for _ in range(self.num_envs)]
 
     def _split(self, obs: np.ndarray) -> np.ndarray:
-        return wheel_observations(obs, self.structure).reshape(-1, wheel_observation_size())
+        return wheel_observations(obs, self.structure).reshape(-1, self.size)
 
     def reset(self):
         return self._split(self.venv.reset())

@@ -21,20 +21,9 @@ import torch
 from torch import nn
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from .wheel_agents import wheel_layout
+
 __all__ = ["WheelSharedPolicy", "wheel_layout"]
-
-WHEEL_KEYS = ("wheel_speed", "contact_force", "torque", "creep_estimate", "command")
-SHARED_KEYS = ("train_speed", "deceleration")
-
-
-def wheel_layout(structure: dict[str, slice]) -> dict[str, list[list[int]]]:
-    """``wheel_slices`` (4-wide per-wheel blocks) and ``shared_slices`` of an observation structure."""
-    wheel = [[s.start, s.stop] for k, s in structure.items() if k in WHEEL_KEYS]
-    shared = [[s.start, s.stop] for k, s in structure.items() if k in SHARED_KEYS]
-    for start, stop in wheel:
-        if stop - start != 4:
-            raise ValueError(f"wheel slice [{start}, {stop}) is not 4 wide")
-    return {"wheel_slices": wheel, "shared_slices": shared}
 
 
 class _WheelActor(nn.Module):
