@@ -78,8 +78,9 @@ class Controller(Agent):
 
 class LoopAgent(Agent):
     """A trained policy wrapped in a per-environment loop that turns its output into the four torques
-    (creep targets through the PI law, rates through the integrator): SB3's predict protocol, the loop's
-    state (n, 4) in ``state``, restarted at ``episode_start`` with ``initial_value``. Subclasses set
+    (creep targets through the PI law, rates through the integrator): SB3's predict protocol. ``state`` is
+    ``(loop, policy_state)``: the loop's state (n, 4), restarted at ``episode_start`` with
+    ``initial_value``, and the policy's own (its feature filter, or None). Subclasses set
     ``initial_value`` and implement :meth:`act`."""
 
     initial_value = 0.0
@@ -98,15 +99,23 @@ class LoopAgent(Agent):
         """Nothing to prepare: the loop's state lives in ``state`` and restarts at ``episode_start``."""
 
     @abstractmethod
-    def act(self, batch: np.ndarray, state: np.ndarray, deterministic: bool) -> np.ndarray:
-        """The env's actions (n, 4) for a batch of observations; advances ``state`` in place."""
+    def act(self, batch: np.ndarray, state: np.ndarray, policy_action: np.ndarray) -> np.ndarray:
+        """The env's actions (n, 4) from the policy's actions for a batch of observations; advances the
+        loop's ``state`` in place."""
+
+    def policy_input(self, batch: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """What the policy sees of a batch of observations (the torque-rate loop appends its commands)."""
+        return batch
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         batch, single = bound_batch(self, observation, np.float32)
         n = batch.shape[0]
-        if state is None or np.shape(state) != (n, 4):
-            state = np.full((n, 4), float(self.initial_value))
+        loop, policy_state = state if isinstance(state, tuple) and len(state) == 2 else (None, None)
+        if loop is None or np.shape(loop) != (n, 4):
+            loop, policy_state = np.full((n, 4), float(self.initial_value)), None
         if episode_start is not None:
-            state[np.atleast_1d(episode_start).astype(bool)] = self.initial_value
-        env_action = self.act(batch, state, deterministic)
-        return (env_action[0] if single else env_action), state
+            loop[np.atleast_1d(episode_start).astype(bool)] = self.initial_value
+        action, policy_state = self.policy.predict(self.policy_input(batch, loop), policy_state, episode_start,
+                                                   deterministic)
+        env_action = self.act(batch, loop, action)
+        return (env_action[0] if single else env_action), (loop, policy_state)

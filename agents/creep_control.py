@@ -84,13 +84,12 @@ class VecCreepTargets(VecEnvWrapper):
 
 class CreepTargetAgent(LoopAgent):
     """A trained creep-target policy with the inner loop, speaking torques to the standard env
-    (SB3's predict protocol; the PI integrals live in ``state``)."""
+    (SB3's predict protocol; the PI integrals are the loop's part of ``state``)."""
 
     initial_value = INITIAL_TORQUE_NM
 
-    def act(self, batch: np.ndarray, state: np.ndarray, deterministic: bool) -> np.ndarray:
-        action, _ = self.policy.predict(batch, None, None, deterministic)
+    def act(self, batch: np.ndarray, state: np.ndarray, policy_action: np.ndarray) -> np.ndarray:
         q = self.env.decode_observation(batch)
-        torques = creep_pi_torques(targets_from_action(action), q["wheel_speed_rad_s"], q["train_speed_mps"], state,
+        torques = creep_pi_torques(targets_from_action(policy_action), q["wheel_speed_rad_s"], q["train_speed_mps"], state,
                                    self.env.wheel_radius_m, self.env.control_interval_s, self.env.max_torque_nm)
         return np.clip(2.0 * torques / self.env.max_torque_nm - 1.0, -1.0, 1.0).astype(np.float32)

@@ -5,14 +5,26 @@ is a small difference of two large normalised inputs, which an MLP resolves poor
 appends, per wheel, ``c_i = (v_ref - w_i Rw) / max(v_ref, 1 m/s)`` clipped to [-1, 1], where
 ``v_ref`` is the observed train speed, or the fastest wheel when the train speed is hidden.
 It is a pure function of the observation, so a saved policy applies it again at predict time.
+
+The optional feature filter (``feature_filter: {time_constant_s: tau}`` in a config) adds, after the
+creep features, a first-order low-pass copy of every input, ``f_k = f_(k-1) + alpha (x_k - f_(k-1))``
+with ``alpha = 1 - exp(-dt / tau)``, started at the episode's first observation (``keep_raw: false``
+gives the filtered copy alone). On the paper's 3 m sinusoid the contact forces and the wheel speeds
+oscillate at ``v / 3 m`` (30 Hz at 90 m/s), which a memoryless policy sampling them every 10 ms
+sees as noise; the filtered copy carries their mean (docs/agents.md, version 0.5). It has state, which
+the training wrapper (:class:`agents.vec_env.VecFeatureFilter`) and the shipped agent
+(:class:`agents.rl.RLAgent`, in its predict ``state``) keep per environment.
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CreepFeatures", "creep_features", "with_creep_estimate"]
+__all__ = ["CreepFeatures", "FeatureFilter", "creep_features", "with_creep_estimate"]
 
 
 def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float) -> np.ndarray:
@@ -48,3 +60,45 @@ class CreepFeatures(gym.ObservationWrapper):
     def observation(self, observation: np.ndarray) -> np.ndarray:
         feats = creep_features(observation, self.env.unwrapped.observation_structure, self.wheel_radius_m)
         return np.concatenate([observation, feats.astype(np.float32)])
+
+
+class FeatureFilter:
+    """The feature filter of the module docstring for a control interval ``dt`` (s): ``settings`` is the
+    config's ``feature_filter`` mapping (``time_constant_s`` > 0, optional ``keep_raw``, default true)."""
+
+    def __init__(self, settings: dict[str, Any], dt: float) -> None:
+        if not isinstance(settings, dict) or set(settings) - {"time_constant_s", "keep_raw"}:
+            raise ValueError(f"feature_filter = {settings!r}: must be a mapping with time_constant_s (s, > 0) "
+                             "and optionally keep_raw (true / false)")
+        tau = settings.get("time_constant_s")
+        if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
+            raise ValueError(f"feature_filter.time_constant_s = {tau!r} is outside the allowed range (0, inf) s")
+        keep = settings.get("keep_raw", True)
+        if not isinstance(keep, bool):
+            raise ValueError(f"feature_filter.keep_raw = {keep!r}: must be true or false")
+        self.time_constant_s, self.keep_raw = float(tau), keep
+        self.alpha = 1.0 - math.exp(-float(dt) / self.time_constant_s)
+
+    def width(self, n: int) -> int:
+        """The width of the policy's input for ``n`` features."""
+        return 2 * n if self.keep_raw else n
+
+    def apply(self, x: np.ndarray, state: np.ndarray | None, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(policy input, new state) for a batch ``x`` (B, n) of features: rows with ``start`` (or all,
+        when ``state`` is None) restart the filter at ``x``."""
+        x = np.asarray(x, dtype=np.float32)
+        if state is None or np.shape(state) != x.shape:
+            new = x.copy()
+        else:
+            new = (state + np.float32(self.alpha) * (x - state)).astype(np.float32)
+            if start is not None:
+                restart = np.asarray(start, dtype=bool)
+                new[restart] = x[restart]
+        return (np.concatenate([x, new], axis=-1) if self.keep_raw else new.copy()), new
+
+    def space(self, base: gym.spaces.Box) -> gym.spaces.Box:
+        """The policy's observation space for features in ``base``."""
+        if not self.keep_raw:
+            return base
+        return gym.spaces.Box(np.concatenate([base.low, base.low]), np.concatenate([base.high, base.high]),
+                              dtype=np.float32)

@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from .base import Agent
-from .features import creep_features, with_creep_estimate
+from .features import FeatureFilter, creep_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
@@ -66,9 +66,10 @@ class RLAgent(Agent):
     (checkpoints/model_N_steps.zip, eval/best_model.zip): the run's config.yml is found beside it or
     one folder up, and the normalisation saved with that model is used. The observation goes through
     the same steps as in training: creep features (if configured), the split into one row per wheel
-    (``wheel_agents``, whose four answers are stacked back into the env's action), then the saved
-    VecNormalize statistics (frozen); a policy with one action for the four wheels (``shared_action``) has
-    it repeated for each.
+    (``wheel_agents``, whose four answers are stacked back into the env's action), their low-pass copy
+    (``feature_filter``, whose per-env filter is the predict ``state``, restarted at ``episode_start``), then
+    the saved VecNormalize statistics (frozen); a policy with one action for the four wheels
+    (``shared_action``) has it repeated for each.
     """
 
     def __init__(self, path: str | Path, which: str = "model") -> None:
@@ -97,13 +98,19 @@ class RLAgent(Agent):
             raise FileNotFoundError(f"{model_path}: its run normalises observations, but no normalisation was saved "
                                     f"with this model (looked for it beside it)")
         self.name = f"{self.algo}:{folder.name}" + ("" if model_path.name == "model.zip" else f"/{model_path.stem}")
+        self.feature_filter = hyper.get("feature_filter")
+        self.filter = None
         self.env = None
 
     def bind(self, env: Any) -> "RLAgent":
         self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        if self.feature_filter:
+            self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s)
         return self
 
-    def transform(self, observation: np.ndarray) -> np.ndarray:
+    def transform(self, observation: np.ndarray, state: np.ndarray | None = None,
+                  episode_start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(the policy's input, the feature filter's new state: None without one) for ``observation``."""
         obs = np.asarray(observation, dtype=np.float32)
         if self.features == "creep":
             if self.env is None:
@@ -113,18 +120,29 @@ class RLAgent(Agent):
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
                 obs = wheel_observations(obs, with_creep_estimate(self.env.observation_structure, n))
+        if self.feature_filter:
+            if self.filter is None:
+                raise RuntimeError("RLAgent.bind(env) must be called first: the feature filter needs the control interval")
+            batch = obs[None] if obs.ndim == 1 else obs
+            start = (None if episode_start is None
+                     else np.broadcast_to(np.atleast_1d(episode_start).astype(bool), batch.shape[:1]))
+            out, state = self.filter.apply(batch, state, start)
+            obs = out[0] if obs.ndim == 1 else out
+        else:
+            state = None
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)
-        return obs
+        return obs, state
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        obs = self.transform(observation)
+        """SB3's predict; ``state`` is the feature filter's (None without one: the policies are MLPs)."""
+        obs, state = self.transform(observation, state, episode_start)
         if self.shared_action:                           # one value for the four wheels
-            action, state = self.model.predict(obs, state, episode_start, deterministic)
+            action, _ = self.model.predict(obs, None, None, deterministic)
             return share_action(action), state
         if not self.wheel_agents:
-            return self.model.predict(obs, state, episode_start, deterministic)
+            return self.model.predict(obs, None, None, deterministic)[0], state
         lead = obs.shape[:-2]                            # the four wheel agents answer one row each
-        action, state = self.model.predict(obs.reshape(-1, obs.shape[-1]), state, None, deterministic)
+        action, _ = self.model.predict(obs.reshape(-1, obs.shape[-1]), None, None, deterministic)
         return action.reshape(*lead, 4), state

@@ -116,7 +116,7 @@ class VecTorqueRate(VecEnvWrapper):
 
 class TorqueRateAgent(LoopAgent):
     """A trained torque-rate policy with its integrator, speaking torques to the standard env (SB3's
-    predict protocol; the per-env commands live in ``state`` and restart at ``episode_start``)."""
+    predict protocol; the per-env commands are the loop's part of ``state`` and restart at ``episode_start``)."""
 
     def __init__(self, policy: Any, rate_nm_s: float, initial_torque_nm: float,
                  release_nm_per_s: float | None = None) -> None:
@@ -125,7 +125,9 @@ class TorqueRateAgent(LoopAgent):
         self.release = self.rate if release_nm_per_s is None else float(release_nm_per_s)
         self.initial = self.initial_value = float(initial_torque_nm)
 
-    def act(self, batch: np.ndarray, state: np.ndarray, deterministic: bool) -> np.ndarray:
-        action, _ = self.policy.predict(_with_command(batch, state, self.env.max_torque_nm), None, None, deterministic)
-        return rate_commands(action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm,
+    def policy_input(self, batch: np.ndarray, state: np.ndarray) -> np.ndarray:
+        return _with_command(batch, state, self.env.max_torque_nm)
+
+    def act(self, batch: np.ndarray, state: np.ndarray, policy_action: np.ndarray) -> np.ndarray:
+        return rate_commands(policy_action, state, self.rate, self.env.control_interval_s, self.env.max_torque_nm,
                              self.release)

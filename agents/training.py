@@ -95,7 +95,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
                       env_kwargs: dict[str, Any] | None = None, normalize_path: Path | None = None):
     """The SB3 VecEnv of a run: the batched simulation (``vec_env: batched``, default; one parallel
     call steps every env), or ``dummy`` / ``subproc``; with episode statistics (VecMonitor), the
-    creep features (``features: creep``), one agent per wheel (``wheel_agents: true``,
+    creep features (``features: creep``), their low-pass copy (``feature_filter``), one agent per wheel (``wheel_agents: true``,
     :mod:`agents.wheel_agents`) or one action for the four wheels (``shared_action: true``), and VecNormalize.
 
     The training-only reward options (``shaping``, ``terminate_on_lock``) apply to training envs only:
@@ -105,6 +105,9 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
     from .vec_env import VecCreepFeatures, make_batched_vec_env
 
+    if cfg.get("wheel_agents", False) and cfg.get("feature_filter"):
+        raise ValueError("wheel_agents and feature_filter exclude each other: the per-wheel split knows the "
+                         "unfiltered layout only")
     if cfg.get("wheel_agents", False) and cfg.get("shared_action", False):
         raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
                          "for the four wheels")
@@ -138,6 +141,10 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         venv = VecTorqueRate(venv, *rate_settings(cfg.get("torque_rate")))
     if features:
         venv = VecCreepFeatures(venv)
+    if cfg.get("feature_filter"):
+        from .vec_env import VecFeatureFilter
+
+        venv = VecFeatureFilter(venv, cfg["feature_filter"])
     if cfg.get("wheel_agents", False):
         from .vec_env import observation_structure
         from .wheel_agents import VecWheelAgents

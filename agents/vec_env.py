@@ -6,6 +6,7 @@ list of per-env info dicts, the env reset within the step that ended it and its 
 gives that API to the native vector env, so that ``VecNormalize``, ``VecMonitor``, the callbacks and
 ``evaluate_policy`` work on it, and every env's simulation still advances in one parallel call.
 :class:`VecCreepFeatures` appends the creep features (:mod:`agents.features`) to any VecEnv's observations;
+:class:`VecFeatureFilter` adds their low-pass copy (:class:`agents.features.FeatureFilter`);
 :class:`VecSharedAction` gives the four wheels one action.
 """
 
@@ -20,9 +21,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
-from .features import creep_features, with_creep_estimate
+from .features import FeatureFilter, creep_features, with_creep_estimate
 
-__all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecSharedAction", "make_batched_vec_env", "observation_structure",
+__all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "make_batched_vec_env", "observation_structure",
            "share_action"]
 
 
@@ -132,6 +133,30 @@ class VecCreepFeatures(VecEnvWrapper):
             if "terminal_observation" in info:
                 info["terminal_observation"] = self._features(info["terminal_observation"])
         return self._features(obs), rewards, dones, infos
+
+
+class VecFeatureFilter(VecEnvWrapper):
+    """The policy input with the low-pass copy of :class:`agents.features.FeatureFilter` (``settings``: the
+    config's ``feature_filter``), one filter per env, restarted at each episode's first observation; a
+    terminal observation is filtered on from the state of its own episode."""
+
+    def __init__(self, venv: VecEnv, settings: dict[str, Any]) -> None:
+        self.filter = FeatureFilter(settings, float(venv.get_attr("control_interval_s", [0])[0]))
+        super().__init__(venv, observation_space=self.filter.space(venv.observation_space))
+        self.state: np.ndarray | None = None
+
+    def reset(self):
+        out, self.state = self.filter.apply(self.venv.reset(), None, None)
+        return out
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for i, info in enumerate(infos):
+            if "terminal_observation" in info:
+                last, _ = self.filter.apply(info["terminal_observation"][None], self.state[i:i + 1], None)
+                info["terminal_observation"] = last[0]
+        out, self.state = self.filter.apply(obs, self.state, dones)
+        return out, rewards, dones, infos
 
 
 class VecSharedAction(VecEnvWrapper):

@@ -444,9 +444,9 @@ def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exac
         wrapper = venv
         while not hasattr(wrapper, "command"):
             wrapper = wrapper.venv
-        assert np.array_equal(state[0], wrapper.command[0]), k
+        assert np.array_equal(state[0][0], wrapper.command[0]), k
         obs, *_ = env.step(action)
-    assert np.any(state != 6000)
+    assert np.any(state[0] != 6000)
 
 
 def _braking_observation(env):
@@ -473,7 +473,7 @@ def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
     env = gym.make("HSBrakeFast-v0")
     agent.bind(env)
     obs = _braking_observation(env)
-    x = torch.as_tensor(agent.transform(obs)[None])
+    x = torch.as_tensor(agent.transform(obs)[0][None])
     with torch.no_grad():
         base = policy.get_distribution(x).distribution.mean
         st = env.unwrapped.observation_structure
@@ -669,3 +669,57 @@ def test_linear_schedules_in_the_rl_zoo_notation():
     for bad in ("lin_", "lin_-1", "cosine_3e-4"):
         with pytest.raises(ValueError, match="learning_rate"):
             schedule_from("learning_rate", bad)
+
+
+def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
+    from agents.features import FeatureFilter
+
+    filt = FeatureFilter({"time_constant_s": 0.05}, dt=0.01)
+    alpha = 1.0 - np.exp(-0.2)
+    x0, x1 = np.zeros((2, 3), np.float32), np.ones((2, 3), np.float32)
+    out, state = filt.apply(x0, None, None)
+    assert out.shape == (2, 6) and np.array_equal(out[:, 3:], x0)          # started at the first observation
+    for _ in range(10):
+        out, state = filt.apply(x1, state, np.array([False, False]))
+    assert np.allclose(out[:, 3:], 1.0 - (1.0 - alpha) ** 10, rtol=1e-5)    # the step response, closed form
+    assert np.array_equal(out[:, :3], x1)                                   # the raw copy passes unchanged
+    out, state = filt.apply(2 * x1, state, np.array([True, False]))
+    assert np.array_equal(out[0, 3:], 2 * x1[0]) and np.all(out[1, 3:] < 2.0)   # only row 0 restarts
+    alone = FeatureFilter({"time_constant_s": 0.05, "keep_raw": False}, dt=0.01)
+    assert alone.width(3) == 3 and alone.apply(x1, None, None)[0].shape == (2, 3)
+    for bad, match in (({"time_constant_s": 0.0}, "time_constant_s"), ({"time_constant_s": float("nan")}, "time_constant_s"),
+                       ({"time_constant_s": 0.05, "keep_raw": "yes"}, "keep_raw"), ({"tau": 0.05}, "feature_filter")):
+        with pytest.raises(ValueError, match=match):
+            FeatureFilter(bad, dt=0.01)
+
+
+def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path):
+    """The shipped agent filters the features in its predict state exactly as VecFeatureFilter did in training."""
+    out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
+                         "--set", "n_envs=2", "--set", "protocol=null",
+                         "--set", "feature_filter={time_constant_s: 0.05}")
+    assert "trained learned" in stdout
+    from agents.rl import load
+    from agents.training import make_training_env
+
+    agent = load(out)
+    cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
+    kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
+    venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,
+                             normalize_path=out / "vecnormalize.pkl")
+    env = gym.make("HSBrakeFast-v0", **kwargs)
+    agent.bind(env)
+    obs_t = venv.reset()
+    obs, _ = env.reset(seed=7)
+    state = None
+    for k in range(40):
+        x, _ = agent.policy.transform(obs, None if state is None else state[1], np.array([k == 0]))
+        assert np.allclose(x, obs_t[0], atol=1e-5), k
+        policy_action, _ = agent.policy.model.predict(obs_t, deterministic=True)
+        action, state = agent.predict(obs, state, np.array([k == 0]))
+        obs_t, *_ = venv.step(policy_action)
+        obs, *_ = env.step(action)
+    assert state[1].shape == (1, 18)                     # the 14 observations and 4 creep estimates
+    with pytest.raises(ValueError, match="exclude each other"):
+        make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
+                                             "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
