@@ -5,11 +5,15 @@
 # slip-pi (agents/creep_control.py), from the reward alone (docs/agents.md, version 0.4): the shared action
 # (shared_action) moves the four wheels together, gSDE noise held for 10 steps (100 ms) outlasts the
 # actuator's lag, the start is a 3 % target (initial_action), and the learning rate falls linearly to 0
-# over the 100 k steps, which stops the drift that followed the best checkpoint in every constant-rate run
+# over the 100 k steps, which stops the drift that followed the best checkpoint in every constant-rate run.
+# Version 0.5: the policy also sees a 50 ms low-pass copy of its inputs (feature_filter; the paper's sinusoid
+# shakes the contact forces at 30 Hz at 90 m/s), and the clip range falls linearly to 0 with the learning
+# rate, which steadied the late validation curves and narrowed the seeds' spread (docs/agents.md, version 0.5)
 _learned: &learned
   action: creep_target
   shared_action: true
   features: creep
+  feature_filter: {time_constant_s: 0.05}
   env_kwargs:
     initial_speed_mps: [50.0, 90.0]
     rail: [dry, wet, change]
@@ -24,7 +28,7 @@ _learned: &learned
   learning_rate: lin_3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
-  clip_range: 0.2
+  clip_range: lin_0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
   use_sde: true
