@@ -4,7 +4,7 @@ hyperparameters:
   action: creep_target
   batch_size: 512
   checkpoint_freq: 50000
-  clip_range: 0.2
+  clip_range: lin_0.2
   ent_coef: 0.0
   env_kwargs:
     initial_speed_mps:
@@ -18,6 +18,8 @@ hyperparameters:
     - wet
     - change
   eval_freq: 1000000000
+  feature_filter:
+    time_constant_s: 0.05
   features: creep
   gae_lambda: 0.95
   gamma: 0.99
