@@ -63,25 +63,43 @@ class CreepFeatures(gym.ObservationWrapper):
 
 
 class FeatureFilter:
-    """The feature filter of the module docstring for a control interval ``dt`` (s): ``settings`` is the
-    config's ``feature_filter`` mapping (``time_constant_s`` > 0, optional ``keep_raw``, default true)."""
+    """The feature filter of the module docstring for a control interval ``dt`` (s) and inputs laid out as
+    ``structure`` (named slices, e.g. ``contact_force``): ``settings`` is the config's ``feature_filter``
+    mapping: ``time_constant_s`` > 0; ``keep_raw`` (default true: the raw inputs stay beside their filtered
+    copy); ``drop_raw``, a list of names whose raw columns the policy does not see (their filtered copy only)."""
 
-    def __init__(self, settings: dict[str, Any], dt: float) -> None:
-        if not isinstance(settings, dict) or set(settings) - {"time_constant_s", "keep_raw"}:
+    def __init__(self, settings: dict[str, Any], dt: float, structure: dict[str, slice] | None = None) -> None:
+        if not isinstance(settings, dict) or set(settings) - {"time_constant_s", "keep_raw", "drop_raw"}:
             raise ValueError(f"feature_filter = {settings!r}: must be a mapping with time_constant_s (s, > 0) "
-                             "and optionally keep_raw (true / false)")
+                             "and optionally keep_raw (true / false) and drop_raw (a list of input names)")
         tau = settings.get("time_constant_s")
         if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
             raise ValueError(f"feature_filter.time_constant_s = {tau!r} is outside the allowed range (0, inf) s")
         keep = settings.get("keep_raw", True)
         if not isinstance(keep, bool):
             raise ValueError(f"feature_filter.keep_raw = {keep!r}: must be true or false")
-        self.time_constant_s, self.keep_raw = float(tau), keep
+        drop = list(settings.get("drop_raw") or [])
+        known = dict(structure or {})
+        unknown = [name for name in drop if name not in known]
+        if unknown:
+            raise ValueError(f"feature_filter.drop_raw = {drop!r}: {unknown} are not inputs of this policy; "
+                             f"allowed: {sorted(known)}")
+        self.time_constant_s, self.keep_raw, self.drop_raw = float(tau), keep, drop
+        self._dropped = [known[name] for name in drop]
         self.alpha = 1.0 - math.exp(-float(dt) / self.time_constant_s)
+
+    def raw_columns(self, n: int) -> np.ndarray:
+        """The raw columns, of ``n`` inputs, that the policy sees beside the filtered copy."""
+        if not self.keep_raw:
+            return np.arange(0)
+        keep = np.ones(n, dtype=bool)
+        for part in self._dropped:
+            keep[part] = False
+        return np.flatnonzero(keep)
 
     def width(self, n: int) -> int:
         """The width of the policy's input for ``n`` features."""
-        return 2 * n if self.keep_raw else n
+        return len(self.raw_columns(n)) + n
 
     def apply(self, x: np.ndarray, state: np.ndarray | None, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(policy input, new state) for a batch ``x`` (B, n) of features: rows with ``start`` (or all,
@@ -94,11 +112,10 @@ class FeatureFilter:
             if start is not None:
                 restart = np.asarray(start, dtype=bool)
                 new[restart] = x[restart]
-        return (np.concatenate([x, new], axis=-1) if self.keep_raw else new.copy()), new
+        return np.concatenate([x[:, self.raw_columns(x.shape[-1])], new], axis=-1), new
 
     def space(self, base: gym.spaces.Box) -> gym.spaces.Box:
         """The policy's observation space for features in ``base``."""
-        if not self.keep_raw:
-            return base
-        return gym.spaces.Box(np.concatenate([base.low, base.low]), np.concatenate([base.high, base.high]),
+        raw = self.raw_columns(base.shape[0])
+        return gym.spaces.Box(np.concatenate([base.low[raw], base.low]), np.concatenate([base.high[raw], base.high]),
                               dtype=np.float32)

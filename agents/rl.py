@@ -105,7 +105,10 @@ class RLAgent(Agent):
     def bind(self, env: Any) -> "RLAgent":
         self.env = env.unwrapped if hasattr(env, "unwrapped") else env
         if self.feature_filter:
-            self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s)
+            structure = self.env.observation_structure
+            if self.features == "creep":
+                structure = with_creep_estimate(structure, self.env.observation_space.shape[0])
+            self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s, structure)
         return self
 
     def transform(self, observation: np.ndarray, state: np.ndarray | None = None,

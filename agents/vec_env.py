@@ -141,7 +141,8 @@ class VecFeatureFilter(VecEnvWrapper):
     terminal observation is filtered on from the state of its own episode."""
 
     def __init__(self, venv: VecEnv, settings: dict[str, Any]) -> None:
-        self.filter = FeatureFilter(settings, float(venv.get_attr("control_interval_s", [0])[0]))
+        self.filter = FeatureFilter(settings, float(venv.get_attr("control_interval_s", [0])[0]),
+                                    observation_structure(venv))
         super().__init__(venv, observation_space=self.filter.space(venv.observation_space))
         self.state: np.ndarray | None = None
 

@@ -169,6 +169,22 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
     assert "already trained" in stdout3 and (out / "model.zip").stat().st_mtime_ns == before
 
 
+def _replay_pair(out):
+    """A trained run's shipped agent, bound to the standard env, beside the run's own training stack (frozen
+    normalisation) on the same scenario, both reset from seed 7: (agent, venv, env, venv obs, env obs)."""
+    from agents.rl import load
+    from agents.training import make_training_env
+
+    agent = load(out)
+    cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
+    kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
+    venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,
+                             normalize_path=out / "vecnormalize.pkl")
+    env = gym.make("HSBrakeFast-v0", **kwargs)
+    agent.bind(env)
+    return agent, venv, env, venv.reset(), env.reset(seed=7)[0]
+
+
 def _train_fails(tmp_path, args):
     res = subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode != 0
@@ -422,20 +438,10 @@ def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exac
                          "--set", "protocol=null", "--set", "pretrain=null", "--set", "action=torque_rate",
                          "--set", "torque_rate={max_nm_per_s: 30000, release_nm_per_s: 90000, initial_torque_nm: 6000}",
                          "--set", "policy_kwargs={log_std_init: -1.0}")
-    from agents.rl import load
     from agents.torque_rate import TorqueRateAgent
-    from agents.training import make_training_env
 
-    agent = load(out)
+    agent, venv, env, obs_t, obs = _replay_pair(out)
     assert isinstance(agent, TorqueRateAgent) and (agent.rate, agent.release, agent.initial) == (30000, 90000, 6000)
-    cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
-    kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
-    venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,
-                             normalize_path=out / "vecnormalize.pkl")
-    env = gym.make("HSBrakeFast-v0", **kwargs)
-    agent.bind(env)
-    obs_t = venv.reset()
-    obs, _ = env.reset(seed=7)
     state = None
     for k in range(60):
         policy_action, _ = agent.policy.model.predict(obs_t, deterministic=True)
@@ -687,6 +693,12 @@ def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
     assert np.array_equal(out[0, 3:], 2 * x1[0]) and np.all(out[1, 3:] < 2.0)   # only row 0 restarts
     alone = FeatureFilter({"time_constant_s": 0.05, "keep_raw": False}, dt=0.01)
     assert alone.width(3) == 3 and alone.apply(x1, None, None)[0].shape == (2, 3)
+    layout = {"a": slice(0, 1), "b": slice(1, 3)}
+    part = FeatureFilter({"time_constant_s": 0.05, "drop_raw": ["b"]}, dt=0.01, structure=layout)
+    out, _ = part.apply(np.array([[1.0, 2.0, 3.0]], np.float32), None, None)
+    assert part.width(3) == 4 and np.array_equal(out[0], [1.0, 1.0, 2.0, 3.0])   # raw "a", then all filtered
+    with pytest.raises(ValueError, match="drop_raw"):
+        FeatureFilter({"time_constant_s": 0.05, "drop_raw": ["c"]}, dt=0.01, structure=layout)
     for bad, match in (({"time_constant_s": 0.0}, "time_constant_s"), ({"time_constant_s": float("nan")}, "time_constant_s"),
                        ({"time_constant_s": 0.05, "keep_raw": "yes"}, "keep_raw"), ({"tau": 0.05}, "feature_filter")):
         with pytest.raises(ValueError, match=match):
@@ -699,18 +711,9 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
                          "--set", "n_envs=2", "--set", "protocol=null",
                          "--set", "feature_filter={time_constant_s: 0.05}")
     assert "trained learned" in stdout
-    from agents.rl import load
     from agents.training import make_training_env
 
-    agent = load(out)
-    cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
-    kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
-    venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,
-                             normalize_path=out / "vecnormalize.pkl")
-    env = gym.make("HSBrakeFast-v0", **kwargs)
-    agent.bind(env)
-    obs_t = venv.reset()
-    obs, _ = env.reset(seed=7)
+    agent, venv, env, obs_t, obs = _replay_pair(out)
     state = None
     for k in range(40):
         x, _ = agent.policy.transform(obs, None if state is None else state[1], np.array([k == 0]))
