@@ -617,7 +617,7 @@ def test_wheel_agent_recipe_acts_per_wheel_and_reloads_identically(tmp_path):
     own inputs and the train's only, and a reloaded model gives the same actions."""
     out, stdout = _train(tmp_path, "learned", 1024, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "wheel_agents=true",
-                         "--set", "shared_action=false")
+                         "--set", "shared_action=false", "--set", "feature_filter=null")
     assert "trained learned" in stdout
     from agents.creep_control import CreepTargetAgent
     from agents.rl import load
