@@ -14,10 +14,12 @@ _learned: &learned
   shared_action: true
   features: creep
   feature_filter: {time_constant_s: 0.05}
+  # speeds to 100 m/s and two sinusoid draws in three: above about 88 m/s the paper's sinusoid throws the
+  # wheels onto a bouncing branch (loss of contact, with hysteresis) that 50-90 m/s training barely visited
   env_kwargs:
-    initial_speed_mps: [50.0, 90.0]
+    initial_speed_mps: [50.0, 100.0]
     rail: [dry, wet, change]
-    irregularity: [sinusoid, random]
+    irregularity: [sinusoid, sinusoid, random]
   n_envs: 32
   vec_env: batched
   normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}

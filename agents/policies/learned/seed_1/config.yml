@@ -9,8 +9,9 @@ hyperparameters:
   env_kwargs:
     initial_speed_mps:
     - 50.0
-    - 90.0
+    - 100.0
     irregularity:
+    - sinusoid
     - sinusoid
     - random
     rail:
