@@ -101,13 +101,22 @@ class RLAgent(Agent):
         self.feature_filter = hyper.get("feature_filter")
         self.filter = None
         self.env = None
+        self.structure: dict[str, slice] | None = None
 
     def bind(self, env: Any) -> "RLAgent":
+        """Bind to an env: its layout gives the policy input's (``structure``: the env's observation, then
+        the torque-rate commands and the creep estimates where the run appends them, as its training
+        wrappers did), which the per-wheel split and the feature filter read."""
         self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        structure, n = dict(self.env.observation_structure), self.env.observation_space.shape[0]
+        if self.action == "torque_rate":                 # TorqueRateAgent.policy_input appends the commands
+            from .torque_rate import with_command_slice
+
+            structure, n = with_command_slice(structure, n), n + 4
+        if self.features == "creep":
+            structure = with_creep_estimate(structure, n)
+        self.structure = structure
         if self.feature_filter:
-            structure = self.env.observation_structure
-            if self.features == "creep":
-                structure = with_creep_estimate(structure, self.env.observation_space.shape[0])
             self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s, structure)
         return self
 
@@ -119,10 +128,9 @@ class RLAgent(Agent):
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
             feats = creep_features(obs, self.env.observation_structure, self.env.wheel_radius_m).astype(np.float32)
-            n = obs.shape[-1]
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
-                obs = wheel_observations(obs, with_creep_estimate(self.env.observation_structure, n))
+                obs = wheel_observations(obs, self.structure)
         if self.feature_filter:
             if self.filter is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the feature filter needs the control interval")

@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from .base import LoopAgent
 
 __all__ = ["DEFAULT_RATE_NM_S", "DEFAULT_INITIAL_TORQUE_NM", "RateLaw", "rate_settings", "rate_commands",
-           "VecTorqueRate", "TorqueRateAgent"]
+           "VecTorqueRate", "TorqueRateAgent", "with_command_slice"]
 
 DEFAULT_RATE_NM_S = 40e3
 DEFAULT_INITIAL_TORQUE_NM = 8e3
@@ -75,6 +75,11 @@ def _with_command(obs: np.ndarray, command: np.ndarray, max_torque_nm: float) ->
     return np.concatenate([obs, (command / max_torque_nm).astype(np.float32)], axis=-1)
 
 
+def with_command_slice(structure: dict[str, slice], n: int) -> dict[str, slice]:
+    """The named slices of an ``n``-wide observation once its 4 torque commands are appended."""
+    return {**structure, "command": slice(n, n + 4)}
+
+
 class VecTorqueRate(VecEnvWrapper):
     """Training: the policy's action is the rate of the four torque commands; the observation is the
     env's followed by the commands / max_torque_nm (terminal observations too)."""
@@ -94,8 +99,7 @@ class VecTorqueRate(VecEnvWrapper):
             raise ValueError(f"torque_rate.initial_torque_nm = {self.initial} is outside the allowed range "
                              f"[0, {self.max_torque}] N m (the env's max_torque_nm)")
         self.command = np.full((venv.num_envs, 4), self.initial)
-        n = base.shape[0]
-        self.structure = {**venv.get_attr("observation_structure", [0])[0], "command": slice(n, n + 4)}
+        self.structure = with_command_slice(venv.get_attr("observation_structure", [0])[0], base.shape[0])
 
     def reset(self):
         self.command[:] = self.initial
