@@ -24,18 +24,31 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CreepFeatures", "FeatureFilter", "creep_features", "with_creep_estimate"]
+__all__ = ["CreepFeatures", "FeatureFilter", "check_saturation", "creep_features", "with_creep_estimate"]
 
 
-def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float) -> np.ndarray:
-    """(..., 4) creep estimates from (..., n) observations of HSBrakeEnv."""
+def check_saturation(value: Any) -> float | None:
+    """The config's ``creep_saturation`` (None: off), or a ValueError naming it."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0 < value <= 1):
+        raise ValueError(f"creep_saturation = {value!r} is outside the allowed range (0, 1] (a creep, e.g. 0.02)")
+    return float(value)
+
+
+def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float,
+                   saturation: float | None = None) -> np.ndarray:
+    """(..., 4) creep estimates from (..., n) observations of HSBrakeEnv; with ``saturation = s`` each is
+    passed through ``c / (|c| + s)``, which spreads the creeps that matter (0.5-5 %) over most of (-1, 1)
+    and keeps a locked wheel (c = 1) next to a runaway slip (10-20 %) instead of far beyond it."""
     o = np.asarray(obs, dtype=np.float64)
     wheel = o[..., structure["wheel_speed"]]           # omega Rw / 100 m/s
     if "train_speed" in structure:
         ref = o[..., structure["train_speed"]]
     else:
         ref = wheel.max(axis=-1, keepdims=True)
-    return np.clip((ref - wheel) / np.maximum(ref, 0.01), -1.0, 1.0)
+    creep = np.clip((ref - wheel) / np.maximum(ref, 0.01), -1.0, 1.0)
+    return creep if saturation is None else creep / (np.abs(creep) + saturation)
 
 
 def with_creep_estimate(structure: dict[str, slice], n: int) -> dict[str, slice]:

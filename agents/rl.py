@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from .base import Agent
-from .features import FeatureFilter, creep_features, with_creep_estimate
+from .features import FeatureFilter, check_saturation, creep_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
@@ -83,6 +83,7 @@ class RLAgent(Agent):
         if self.algo not in ("ppo", "sac", "learned"):
             raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
         self.features = hyper.get("features")
+        self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
         self.wheel_agents = bool(hyper.get("wheel_agents", False))
@@ -127,7 +128,8 @@ class RLAgent(Agent):
         if self.features == "creep":
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
-            feats = creep_features(obs, self.env.observation_structure, self.env.wheel_radius_m).astype(np.float32)
+            feats = creep_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
+                                  self.creep_saturation).astype(np.float32)
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
                 obs = wheel_observations(obs, self.structure)

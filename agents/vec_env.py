@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
-from .features import FeatureFilter, creep_features, with_creep_estimate
+from .features import FeatureFilter, check_saturation, creep_features, with_creep_estimate
 
 __all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "make_batched_vec_env", "observation_structure",
            "share_action"]
@@ -109,9 +109,11 @@ class BatchedVecEnv(VecEnv):
 
 class VecCreepFeatures(VecEnvWrapper):
     """Observations followed by the 4 creep estimates of :func:`agents.features.creep_features`
-    (terminal observations too), for any VecEnv of HSBrake envs."""
+    (terminal observations too), for any VecEnv of HSBrake envs; ``saturation``: the config's
+    ``creep_saturation`` (None: the creeps themselves)."""
 
-    def __init__(self, venv: VecEnv) -> None:
+    def __init__(self, venv: VecEnv, saturation: float | None = None) -> None:
+        self.saturation = check_saturation(saturation)
         base = venv.observation_space
         self._base_structure = observation_structure(venv)
         self.structure = with_creep_estimate(self._base_structure, base.shape[0])
@@ -121,7 +123,7 @@ class VecCreepFeatures(VecEnvWrapper):
         super().__init__(venv, observation_space=space)
 
     def _features(self, obs: np.ndarray) -> np.ndarray:
-        feats = creep_features(obs, self._base_structure, self.wheel_radius_m).astype(np.float32)
+        feats = creep_features(obs, self._base_structure, self.wheel_radius_m, self.saturation).astype(np.float32)
         return np.concatenate([obs, feats], axis=-1)
 
     def reset(self):

@@ -705,10 +705,30 @@ def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
             FeatureFilter(bad, dt=0.01)
 
 
+def test_creep_saturation_spreads_the_creeps_that_matter_and_keeps_a_lock_next_to_a_slip():
+    from agents.features import check_saturation, creep_features
+    from agents.training import make_training_env
+
+    layout = {"train_speed": slice(0, 1), "wheel_speed": slice(1, 5)}
+    creep = np.array([0.0, 0.01, 0.1, 1.0])
+    obs = np.concatenate([[0.5], 0.5 * (1.0 - creep)])[None]
+    raw = creep_features(obs, layout, 0.46)
+    assert np.allclose(raw, creep)
+    soft = creep_features(obs, layout, 0.46, saturation=0.02)
+    assert np.allclose(soft, creep / (creep + 0.02))                   # closed form: 1 % -> 1/3, 10 % -> 5/6
+    assert soft[0, 3] - soft[0, 2] < 0.2 < soft[0, 2] - soft[0, 1]      # a lock sits next to a 10 % slip
+    for bad in (0.0, -0.01, 2.0, float("nan"), True, "0.02"):
+        with pytest.raises(ValueError, match="creep_saturation"):
+            check_saturation(bad)
+    with pytest.raises(ValueError, match="creep_saturation"):
+        make_training_env("HSBrakeFast-v0", {"creep_saturation": 0.02}, seed=0, training=True)
+
+
 def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path):
-    """The shipped agent filters the features in its predict state exactly as VecFeatureFilter did in training."""
+    """The shipped agent saturates the creep features and filters them in its predict state exactly as
+    VecCreepFeatures and VecFeatureFilter did in training."""
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
-                         "--set", "n_envs=2", "--set", "protocol=null",
+                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
                          "--set", "feature_filter={time_constant_s: 0.05}")
     assert "trained learned" in stdout
     from agents.training import make_training_env
