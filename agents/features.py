@@ -24,7 +24,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CreepFeatures", "FeatureFilter", "check_saturation", "creep_features", "with_creep_estimate"]
+__all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_saturation", "creep_features", "policy_features",
+           "with_creep_estimate"]
 
 
 def check_saturation(value: Any) -> float | None:
@@ -51,10 +52,35 @@ def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m:
     return creep if saturation is None else creep / (np.abs(creep) + saturation)
 
 
-def with_creep_estimate(structure: dict[str, slice], n: int) -> dict[str, slice]:
-    """The named slices of an ``n``-wide observation once its 4 creep estimates are appended."""
+def adhesion_features(obs: np.ndarray, structure: dict[str, slice]) -> np.ndarray:
+    """(..., 4) adhesion estimates: each wheel's applied torque over its contact force, both as observed
+    (``torque / max_torque_nm`` over ``contact_force / static load``), clipped to [0, 4]. Once the wheel's spin
+    has settled the torque is the adhesion force times the radius, so this is the friction the wheel uses,
+    ``mu = F / Q``, times ``Rw Q0 / max_torque_nm`` (1.35 with the defaults): with the creep it places the
+    wheel on its creep-force curve, whose level tells dry rail (peak mu near 0.4) from wet (near 0.2). (The
+    torque also decelerates the wheel's spin, ``Jw a / Rw``: about 6 % more at 1.5 m/s^2 and 5 kN m.)"""
+    o = np.asarray(obs, dtype=np.float64)
+    torque, load = o[..., structure["torque"]], o[..., structure["contact_force"]]
+    return np.clip(torque / np.maximum(load, 0.05), 0.0, 4.0)
+
+
+def policy_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float,
+                    saturation: float | None = None, adhesion: bool = False) -> np.ndarray:
+    """The columns a run appends to HSBrakeEnv's observation: the 4 creep estimates, then (``adhesion``)
+    the 4 adhesion estimates; float32."""
+    feats = creep_features(obs, structure, wheel_radius_m, saturation)
+    if adhesion:
+        feats = np.concatenate([feats, adhesion_features(obs, structure)], axis=-1)
+    return feats.astype(np.float32)
+
+
+def with_creep_estimate(structure: dict[str, slice], n: int, adhesion: bool = False) -> dict[str, slice]:
+    """The named slices of an ``n``-wide observation once its 4 creep estimates (and, with ``adhesion``, its
+    4 adhesion estimates) are appended."""
     out = dict(structure)
     out["creep_estimate"] = slice(n, n + 4)
+    if adhesion:
+        out["adhesion_estimate"] = slice(n + 4, n + 8)
     return out
 
 

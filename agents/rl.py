@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from .base import Agent
-from .features import FeatureFilter, check_saturation, creep_features, with_creep_estimate
+from .features import FeatureFilter, check_saturation, policy_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
@@ -84,6 +84,7 @@ class RLAgent(Agent):
             raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
         self.features = hyper.get("features")
         self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
+        self.adhesion_estimate = bool(hyper.get("adhesion_estimate", False))
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
         self.wheel_agents = bool(hyper.get("wheel_agents", False))
@@ -115,7 +116,7 @@ class RLAgent(Agent):
 
             structure, n = with_command_slice(structure, n), n + 4
         if self.features == "creep":
-            structure = with_creep_estimate(structure, n)
+            structure = with_creep_estimate(structure, n, self.adhesion_estimate)
         self.structure = structure
         if self.feature_filter:
             self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s, structure)
@@ -128,8 +129,8 @@ class RLAgent(Agent):
         if self.features == "creep":
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
-            feats = creep_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
-                                  self.creep_saturation).astype(np.float32)
+            feats = policy_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
+                                    self.creep_saturation, self.adhesion_estimate)
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
                 obs = wheel_observations(obs, self.structure)

@@ -122,8 +122,9 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     if vec not in VEC_ENVS:
         raise ValueError(f"vec_env = {vec!r}: must be one of {VEC_ENVS}")
     features = _check_features(cfg.get("features"))
-    if cfg.get("creep_saturation") is not None and not features:
-        raise ValueError(f"creep_saturation = {cfg['creep_saturation']!r} needs features: creep")
+    for key in ("creep_saturation", "adhesion_estimate"):
+        if cfg.get(key) not in (None, False) and not features:
+            raise ValueError(f"{key} = {cfg[key]!r} needs features: creep")
     if vec == "batched":
         venv = VecMonitor(make_batched_vec_env(env_id, n, seed, kwargs, num_threads=cfg.get("num_threads")))
     else:
@@ -142,7 +143,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
         venv = VecTorqueRate(venv, *rate_settings(cfg.get("torque_rate")))
     if features:
-        venv = VecCreepFeatures(venv, cfg.get("creep_saturation"))
+        venv = VecCreepFeatures(venv, cfg.get("creep_saturation"), cfg.get("adhesion_estimate", False))
     if cfg.get("feature_filter"):
         from .vec_env import VecFeatureFilter
 

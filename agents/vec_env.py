@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
-from .features import FeatureFilter, check_saturation, creep_features, with_creep_estimate
+from .features import FeatureFilter, check_saturation, policy_features, with_creep_estimate
 
 __all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "make_batched_vec_env", "observation_structure",
            "share_action"]
@@ -110,20 +110,26 @@ class BatchedVecEnv(VecEnv):
 class VecCreepFeatures(VecEnvWrapper):
     """Observations followed by the 4 creep estimates of :func:`agents.features.creep_features`
     (terminal observations too), for any VecEnv of HSBrake envs; ``saturation``: the config's
-    ``creep_saturation`` (None: the creeps themselves)."""
+    ``creep_saturation`` (None: the creeps themselves); ``adhesion``: the config's ``adhesion_estimate``
+    (4 more columns, :func:`agents.features.adhesion_features`)."""
 
-    def __init__(self, venv: VecEnv, saturation: float | None = None) -> None:
+    def __init__(self, venv: VecEnv, saturation: float | None = None, adhesion: bool = False) -> None:
         self.saturation = check_saturation(saturation)
+        if not isinstance(adhesion, bool):
+            raise ValueError(f"adhesion_estimate = {adhesion!r}: must be true or false")
+        self.adhesion = adhesion
         base = venv.observation_space
         self._base_structure = observation_structure(venv)
-        self.structure = with_creep_estimate(self._base_structure, base.shape[0])
+        self.structure = with_creep_estimate(self._base_structure, base.shape[0], adhesion)
         self.wheel_radius_m = float(venv.get_attr("wheel_radius_m", [0])[0])
-        space = gym.spaces.Box(np.concatenate([base.low, np.full(4, -1.0, dtype=np.float32)]),
-                               np.concatenate([base.high, np.full(4, 1.0, dtype=np.float32)]), dtype=np.float32)
+        low = np.concatenate([np.full(4, -1.0), np.zeros(4 if adhesion else 0)])
+        high = np.concatenate([np.full(4, 1.0), np.full(4 if adhesion else 0, 4.0)])
+        space = gym.spaces.Box(np.concatenate([base.low, low.astype(np.float32)]),
+                               np.concatenate([base.high, high.astype(np.float32)]), dtype=np.float32)
         super().__init__(venv, observation_space=space)
 
     def _features(self, obs: np.ndarray) -> np.ndarray:
-        feats = creep_features(obs, self._base_structure, self.wheel_radius_m, self.saturation).astype(np.float32)
+        feats = policy_features(obs, self._base_structure, self.wheel_radius_m, self.saturation, self.adhesion)
         return np.concatenate([obs, feats], axis=-1)
 
     def reset(self):

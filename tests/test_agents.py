@@ -724,12 +724,37 @@ def test_creep_saturation_spreads_the_creeps_that_matter_and_keeps_a_lock_next_t
         make_training_env("HSBrakeFast-v0", {"creep_saturation": 0.02}, seed=0, training=True)
 
 
+def test_adhesion_estimate_is_the_friction_a_settled_wheel_uses():
+    """On a braking wheel in steady rolling, torque over contact force is mu = F / Q times Rw Q0 / max_torque."""
+    from agents.features import adhesion_features, policy_features
+
+    env = gym.make("HSBrakeFast-v0", rail="wet", initial_speed_mps=60.0)
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    action = u.torque_to_action(np.full(4, 5e3))
+    for _ in range(150):                                    # 1.5 s: the actuator and the wheels' spin settle
+        obs, _, _, _, info = env.step(action)
+    est = adhesion_features(obs[None], u.observation_structure)[0]
+    from brake_env.params import TrainParams
+
+    rw, jw = u.wheel_radius_m, TrainParams().Jw
+    torque = info["adhesion_force_n"] * rw + jw * info["deceleration_mps2"] / rw   # the wheel's spin balance
+    assert np.allclose(est, torque / info["contact_force_n"] * u.static_load_n / u.max_torque_nm, rtol=0.005)
+    mu = info["adhesion_force_n"] / info["contact_force_n"]
+    assert np.allclose(est, mu * rw * u.static_load_n / u.max_torque_nm, rtol=0.1)   # mu, up to the spin's 6 %
+    both = policy_features(obs[None], u.observation_structure, u.wheel_radius_m, adhesion=True)
+    assert both.shape == (1, 8) and both.dtype == np.float32 and np.allclose(both[0, 4:], est)
+    unloaded = obs.copy()
+    unloaded[u.observation_structure["contact_force"]] = 0.0      # a wheel out of contact: bounded, not inf
+    assert np.all(adhesion_features(unloaded, u.observation_structure) <= 4.0)
+
+
 def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path):
-    """The shipped agent saturates the creep features and filters them in its predict state exactly as
-    VecCreepFeatures and VecFeatureFilter did in training."""
+    """The shipped agent saturates the creep features, adds the adhesion estimates and filters them in its
+    predict state exactly as VecCreepFeatures and VecFeatureFilter did in training."""
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
-                         "--set", "feature_filter={time_constant_s: 0.05}")
+                         "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: 0.05}")
     assert "trained learned" in stdout
     from agents.training import make_training_env
 
@@ -742,7 +767,7 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
         action, state = agent.predict(obs, state, np.array([k == 0]))
         obs_t, *_ = venv.step(policy_action)
         obs, *_ = env.step(action)
-    assert state[1].shape == (1, 18)                     # the 14 observations and 4 creep estimates
+    assert state[1].shape == (1, 22)                     # the 14 observations, 4 creep and 4 adhesion estimates
     with pytest.raises(ValueError, match="exclude each other"):
         make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
                                              "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
