@@ -48,31 +48,36 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # PPO from the reward alone on the four torques (no demonstrations, no controller): the best of the
-    # probes of docs/agents.md (probe N: gSDE exploration, resampled every 8 steps, so that the
-    # exploration survives the actuator's 0.1 s lag); the protocol picks the checkpoint on validation. The
-    # behaviour-clone warm start is the documented option: --config agents/policies/ppo-imitation/config.yml
+    # PPO from the reward alone on the four torques (no demonstrations, no controller), version 0.6
+    # (docs/agents.md): gSDE exploration held for 10 steps so that it survives the actuator's 0.1 s lag;
+    # saturated creep features (creep_saturation: c / (|c| + 2 %)), which resolve the 0.5-5 % creeps and put a
+    # locked wheel next to a runaway slip; gamma 0.995 (a 2 s horizon), because releasing a sliding wheel pays
+    # only after 1-3 s of spin-up; the feature filter, the schedules and the training distribution of learned.
+    # The protocol picks the checkpoint on validation. The behaviour-clone warm start is the documented
+    # option: --config agents/policies/ppo-imitation/config.yml
     action: torque
     features: creep
+    creep_saturation: 0.02
+    feature_filter: {time_constant_s: 0.05}
     env_kwargs:
-      initial_speed_mps: [50.0, 90.0]
+      initial_speed_mps: [50.0, 100.0]
       rail: [dry, wet, change]
-      irregularity: [sinusoid, random]
+      irregularity: [sinusoid, sinusoid, random]
     n_envs: 32
     vec_env: batched
-    normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
     policy: MlpPolicy
     n_steps: 64
     batch_size: 512
     n_epochs: 5
-    learning_rate: 3.0e-4
-    gamma: 0.99
+    learning_rate: lin_3.0e-4
+    gamma: 0.995
     gae_lambda: 0.95
-    clip_range: 0.2
+    clip_range: lin_0.2
     ent_coef: 0.0
     max_grad_norm: 0.5
     use_sde: true
-    sde_sample_freq: 8
+    sde_sample_freq: 10
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
     initial_action: -0.3
     shaping: {deceleration_mps2: 2.5}

@@ -4,13 +4,15 @@ hyperparameters:
   action: torque
   batch_size: 512
   checkpoint_freq: 50000
-  clip_range: 0.2
+  clip_range: lin_0.2
+  creep_saturation: 0.02
   ent_coef: 0.0
   env_kwargs:
     initial_speed_mps:
     - 50.0
-    - 90.0
+    - 100.0
     irregularity:
+    - sinusoid
     - sinusoid
     - random
     rail:
@@ -18,18 +20,20 @@ hyperparameters:
     - wet
     - change
   eval_freq: 1000000000
+  feature_filter:
+    time_constant_s: 0.05
   features: creep
   gae_lambda: 0.95
-  gamma: 0.99
+  gamma: 0.995
   initial_action: -0.3
-  learning_rate: 0.0003
+  learning_rate: lin_3.0e-4
   max_grad_norm: 0.5
   n_envs: 32
   n_epochs: 5
   n_eval_episodes: 1
   n_steps: 64
   normalize:
-    gamma: 0.99
+    gamma: 0.995
     norm_obs: true
     norm_reward: true
   policy: MlpPolicy
@@ -41,10 +45,10 @@ hyperparameters:
     - 64
   protocol:
     eval_freq: 50000
-  sde_sample_freq: 8
+  sde_sample_freq: 10
   shaping:
     deceleration_mps2: 2.5
   use_sde: true
   vec_env: batched
 seed: 0
-timesteps: 300000
+timesteps: 1000000
