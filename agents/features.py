@@ -5,6 +5,9 @@ is a small difference of two large normalised inputs, which an MLP resolves poor
 appends, per wheel, ``c_i = (v_ref - w_i Rw) / max(v_ref, 1 m/s)`` clipped to [-1, 1], where
 ``v_ref`` is the observed train speed, or the fastest wheel when the train speed is hidden.
 It is a pure function of the observation, so a saved policy applies it again at predict time.
+Two options change these columns: ``creep_saturation: s`` passes each creep through ``c / (|c| + s)``
+(the torque policy ``ppo`` uses 2 %: docs/agents.md, version 0.6), and ``adhesion_estimate: true``
+appends each wheel's torque over its contact force (:func:`adhesion_features`).
 
 The optional feature filter (``feature_filter: {time_constant_s: tau}`` in a config) adds, after the
 creep features, a first-order low-pass copy of every input, ``f_k = f_(k-1) + alpha (x_k - f_(k-1))``
@@ -24,7 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_saturation", "creep_features", "policy_features",
+__all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_adhesion", "check_saturation", "creep_features", "policy_features",
            "with_creep_estimate"]
 
 
@@ -35,6 +38,15 @@ def check_saturation(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0 < value <= 1):
         raise ValueError(f"creep_saturation = {value!r} is outside the allowed range (0, 1] (a creep, e.g. 0.02)")
     return float(value)
+
+
+def check_adhesion(value: Any) -> bool:
+    """The config's ``adhesion_estimate`` (default false), or a ValueError naming it."""
+    if value is None:
+        return False
+    if not isinstance(value, bool):
+        raise ValueError(f"adhesion_estimate = {value!r}: must be true or false")
+    return value
 
 
 def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float,

@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from .base import Agent
-from .features import FeatureFilter, check_saturation, policy_features, with_creep_estimate
+from .features import FeatureFilter, check_adhesion, check_saturation, policy_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
@@ -84,7 +84,7 @@ class RLAgent(Agent):
             raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
         self.features = hyper.get("features")
         self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
-        self.adhesion_estimate = bool(hyper.get("adhesion_estimate", False))
+        self.adhesion_estimate = check_adhesion(hyper.get("adhesion_estimate"))
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
         self.wheel_agents = bool(hyper.get("wheel_agents", False))

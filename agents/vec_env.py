@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
-from .features import FeatureFilter, check_saturation, policy_features, with_creep_estimate
+from .features import FeatureFilter, check_adhesion, check_saturation, policy_features, with_creep_estimate
 
 __all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "make_batched_vec_env", "observation_structure",
            "share_action"]
@@ -115,9 +115,7 @@ class VecCreepFeatures(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv, saturation: float | None = None, adhesion: bool = False) -> None:
         self.saturation = check_saturation(saturation)
-        if not isinstance(adhesion, bool):
-            raise ValueError(f"adhesion_estimate = {adhesion!r}: must be true or false")
-        self.adhesion = adhesion
+        self.adhesion = check_adhesion(adhesion)
         base = venv.observation_space
         self._base_structure = observation_structure(venv)
         self.structure = with_creep_estimate(self._base_structure, base.shape[0], adhesion)

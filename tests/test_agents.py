@@ -747,6 +747,10 @@ def test_adhesion_estimate_is_the_friction_a_settled_wheel_uses():
     unloaded = obs.copy()
     unloaded[u.observation_structure["contact_force"]] = 0.0      # a wheel out of contact: bounded, not inf
     assert np.all(adhesion_features(unloaded, u.observation_structure) <= 4.0)
+    from agents.features import check_adhesion
+
+    with pytest.raises(ValueError, match="adhesion_estimate"):
+        check_adhesion("yes")
 
 
 def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path):
