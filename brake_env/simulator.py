@@ -290,7 +290,9 @@ class Simulator:
         a = 0.0
         fc = np.full(4, q0)
         z = np.zeros(N_TRAIN_VERTICAL)
-        z[TV_W0:TV_W0 + 4] = yt - (q0 / self.kh) ** (2.0 / 3.0)   # wheels one static indentation down
+        # wheels one static indentation below the statically deflected rail, so that the first iterate is in
+        # contact: out of contact the train's stiffness alone is singular (its wheelsets float)
+        z[TV_W0:TV_W0 + 4] = yt - gs @ fc - (q0 / self.kh) ** (2.0 / 3.0)
         for _ in range(100):
             yr = -gs @ fc
             y = yr + yt - z[TV_W0:TV_W0 + 4]

@@ -633,7 +633,8 @@ def test_wheel_agent_recipe_acts_per_wheel_and_reloads_identically(tmp_path):
     moved, _ = agent.policy.predict(bumped)
     assert base.shape == (4,) and (np.abs(moved - base) > 1e-7).tolist() == [False, False, True, False]
     batch, _ = agent.policy.predict(np.stack([obs, bumped]))
-    assert np.array_equal(batch, np.stack([base, moved]))
+    # a batch goes through other BLAS kernels than one row: equal to float32 rounding, not bit for bit
+    np.testing.assert_allclose(batch, np.stack([base, moved]), rtol=1e-6, atol=1e-6)
     a1, _ = agent.predict(obs)
     a2, _ = load(out).bind(env).predict(obs)
     assert a1.shape == (4,) and np.array_equal(a1, a2) and env.action_space.contains(a1)
@@ -654,7 +655,8 @@ def test_shared_action_recipe_gives_every_wheel_one_target_and_reloads_identical
     targets, _ = agent.policy.predict(obs)
     assert targets.shape == (4,) and np.all(targets == targets[0])
     batch, _ = agent.policy.predict(np.stack([obs, obs]))
-    assert batch.shape == (2, 4) and np.array_equal(batch[1], targets)
+    assert batch.shape == (2, 4)
+    np.testing.assert_allclose(batch[1], targets, rtol=1e-6, atol=1e-6)   # batch vs row: float32 rounding
     assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
     from agents.training import make_training_env
 
