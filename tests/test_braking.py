@@ -239,3 +239,19 @@ def test_a_wet_wheel_that_slides_most_of_the_stop_counts_as_sliding():
     assert r.lock_time_s[1] is not None and r.lock_time_s[3] is not None
     assert r.locked_duration_s[1] > 20.0 and r.locked_duration_s[3] > 20.0
     assert r.lock_time_s[0] is None and r.lock_time_s[2] is None
+
+
+@pytest.mark.parametrize("track", ["mem", "rigid"])
+@pytest.mark.parametrize("v0", [50.0, 90.0])
+def test_static_equilibrium_carries_the_static_load_in_hertz_contact(track, v0):
+    """At t = 0 on a smooth rail every wheel carries its static load Q0 through Hertz contact with the
+    statically deflected rail (the Newton solve starts in contact: out of it the train alone is singular)."""
+    from brake_env.layout import W_FC, W_UW, W_YR
+
+    sim = Simulator(brake_env.build_scenario(v0, "dry", track=track, irregularity="smooth"))
+    q0 = sim.scenario.train.static_wheel_load
+    fc, uw, yr = sim.wh[W_FC], sim.wh[W_UW], sim.wh[W_YR]
+    np.testing.assert_allclose(fc, q0, rtol=1e-8)
+    np.testing.assert_allclose(sim.kh * np.maximum(yr - uw, 0.0) ** 1.5, fc, rtol=1e-8)
+    if track == "mem":
+        assert np.all(yr < -1e-4)          # the rail deflects under the load (about 0.8 mm here)
