@@ -5,9 +5,12 @@ is a small difference of two large normalised inputs, which an MLP resolves poor
 appends, per wheel, ``c_i = (v_ref - w_i Rw) / max(v_ref, 1 m/s)`` clipped to [-1, 1], where
 ``v_ref`` is the observed train speed, or the fastest wheel when the train speed is hidden.
 It is a pure function of the observation, so a saved policy applies it again at predict time.
-Two options change these columns: ``creep_saturation: s`` passes each creep through ``c / (|c| + s)``
-(the torque policy ``ppo`` uses 2 %: docs/agents.md, version 0.6), and ``adhesion_estimate: true``
-appends each wheel's torque over its contact force (:func:`adhesion_features`).
+Three options change these columns: ``creep_saturation: s`` passes each creep through ``c / (|c| + s)``
+(the torque policy ``ppo`` uses 2 %: docs/agents.md, version 0.6), ``creep_floor_mps: f`` replaces the
+1 m/s floor of the denominator (below the floor the estimate is the slip velocity over the floor, so a
+wheel that stops turning just before the train reads a steady few per cent; a lower floor shows its
+creep grow), and ``adhesion_estimate: true`` appends each wheel's torque over its contact force
+(:func:`adhesion_features`).
 
 The optional feature filter (``feature_filter: {time_constant_s: tau}`` in a config) adds, after the
 creep features, a first-order low-pass copy of every input, ``f_k = f_(k-1) + alpha (x_k - f_(k-1))``
@@ -27,7 +30,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_adhesion", "check_saturation", "creep_features", "policy_features",
+DEFAULT_FLOOR_MPS = 1.0      # the creep estimate's denominator is max(v, floor)
+SPEED_SCALE_MPS = 100.0      # HSBrakeEnv observes speeds over 100 m/s
+
+__all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_adhesion", "check_floor", "check_saturation", "creep_features", "policy_features",
            "with_creep_estimate"]
 
 
@@ -37,6 +43,15 @@ def check_saturation(value: Any) -> float | None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0 < value <= 1):
         raise ValueError(f"creep_saturation = {value!r} is outside the allowed range (0, 1] (a creep, e.g. 0.02)")
+    return float(value)
+
+
+def check_floor(value: Any) -> float:
+    """The config's ``creep_floor_mps`` (default 1 m/s), or a ValueError naming it."""
+    if value is None:
+        return DEFAULT_FLOOR_MPS
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0.01 <= value <= 10):
+        raise ValueError(f"creep_floor_mps = {value!r} is outside the allowed range [0.01, 10] m/s")
     return float(value)
 
 
@@ -50,17 +65,18 @@ def check_adhesion(value: Any) -> bool:
 
 
 def creep_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float,
-                   saturation: float | None = None) -> np.ndarray:
+                   saturation: float | None = None, floor_mps: float = DEFAULT_FLOOR_MPS) -> np.ndarray:
     """(..., 4) creep estimates from (..., n) observations of HSBrakeEnv; with ``saturation = s`` each is
     passed through ``c / (|c| + s)``, which spreads the creeps that matter (0.5-5 %) over most of (-1, 1)
-    and keeps a locked wheel (c = 1) next to a runaway slip (10-20 %) instead of far beyond it."""
+    and keeps a locked wheel (c = 1) next to a runaway slip (10-20 %) instead of far beyond it. The
+    denominator is ``max(v_ref, floor_mps)``."""
     o = np.asarray(obs, dtype=np.float64)
     wheel = o[..., structure["wheel_speed"]]           # omega Rw / 100 m/s
     if "train_speed" in structure:
         ref = o[..., structure["train_speed"]]
     else:
         ref = wheel.max(axis=-1, keepdims=True)
-    creep = np.clip((ref - wheel) / np.maximum(ref, 0.01), -1.0, 1.0)
+    creep = np.clip((ref - wheel) / np.maximum(ref, floor_mps / SPEED_SCALE_MPS), -1.0, 1.0)
     return creep if saturation is None else creep / (np.abs(creep) + saturation)
 
 
@@ -77,10 +93,11 @@ def adhesion_features(obs: np.ndarray, structure: dict[str, slice]) -> np.ndarra
 
 
 def policy_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float,
-                    saturation: float | None = None, adhesion: bool = False) -> np.ndarray:
+                    saturation: float | None = None, adhesion: bool = False,
+                    floor_mps: float = DEFAULT_FLOOR_MPS) -> np.ndarray:
     """The columns a run appends to HSBrakeEnv's observation: the 4 creep estimates, then (``adhesion``)
     the 4 adhesion estimates; float32."""
-    feats = creep_features(obs, structure, wheel_radius_m, saturation)
+    feats = creep_features(obs, structure, wheel_radius_m, saturation, floor_mps)
     if adhesion:
         feats = np.concatenate([feats, adhesion_features(obs, structure)], axis=-1)
     return feats.astype(np.float32)

@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from .base import Agent
-from .features import FeatureFilter, check_adhesion, check_saturation, policy_features, with_creep_estimate
+from .features import FeatureFilter, check_adhesion, check_floor, check_saturation, policy_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
@@ -84,6 +84,7 @@ class RLAgent(Agent):
             raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
         self.features = hyper.get("features")
         self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
+        self.creep_floor_mps = check_floor(hyper.get("creep_floor_mps"))
         self.adhesion_estimate = check_adhesion(hyper.get("adhesion_estimate"))
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
@@ -130,7 +131,7 @@ class RLAgent(Agent):
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
             feats = policy_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
-                                    self.creep_saturation, self.adhesion_estimate)
+                                    self.creep_saturation, self.adhesion_estimate, self.creep_floor_mps)
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
                 obs = wheel_observations(obs, self.structure)

@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 from brake_env.env import unbatch_infos
 from brake_env.vector import HSBrakeVectorEnv
 
-from .features import FeatureFilter, check_adhesion, check_saturation, policy_features, with_creep_estimate
+from .features import FeatureFilter, check_adhesion, check_floor, check_saturation, policy_features, with_creep_estimate
 
 __all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "make_batched_vec_env", "observation_structure",
            "share_action"]
@@ -111,10 +111,12 @@ class VecCreepFeatures(VecEnvWrapper):
     """Observations followed by the 4 creep estimates of :func:`agents.features.creep_features`
     (terminal observations too), for any VecEnv of HSBrake envs; ``saturation``: the config's
     ``creep_saturation`` (None: the creeps themselves); ``adhesion``: the config's ``adhesion_estimate``
-    (4 more columns, :func:`agents.features.adhesion_features`)."""
+    (4 more columns, :func:`agents.features.adhesion_features`); ``floor_mps``: the config's ``creep_floor_mps``."""
 
-    def __init__(self, venv: VecEnv, saturation: float | None = None, adhesion: bool = False) -> None:
+    def __init__(self, venv: VecEnv, saturation: float | None = None, adhesion: bool = False,
+                 floor_mps: float | None = None) -> None:
         self.saturation = check_saturation(saturation)
+        self.floor_mps = check_floor(floor_mps)
         self.adhesion = check_adhesion(adhesion)
         base = venv.observation_space
         self._base_structure = observation_structure(venv)
@@ -127,7 +129,8 @@ class VecCreepFeatures(VecEnvWrapper):
         super().__init__(venv, observation_space=space)
 
     def _features(self, obs: np.ndarray) -> np.ndarray:
-        feats = policy_features(obs, self._base_structure, self.wheel_radius_m, self.saturation, self.adhesion)
+        feats = policy_features(obs, self._base_structure, self.wheel_radius_m, self.saturation, self.adhesion,
+                                self.floor_mps)
         return np.concatenate([obs, feats], axis=-1)
 
     def reset(self):

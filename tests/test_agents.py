@@ -726,6 +726,34 @@ def test_creep_saturation_spreads_the_creeps_that_matter_and_keeps_a_lock_next_t
         make_training_env("HSBrakeFast-v0", {"creep_saturation": 0.02}, seed=0, training=True)
 
 
+def test_creep_floor_shows_a_wheel_stopping_just_before_the_train():
+    """creep_floor_mps sets the denominator's floor: at 0.3 m/s a wheel slipping at 2.6 cm/s is at 8.7 %
+    creep, which the default 1 m/s floor reads as 2.6 % (the slip velocity over 1 m/s)."""
+    from agents.features import check_floor, creep_features
+    from agents.training import make_training_env
+    from agents.vec_env import VecCreepFeatures
+
+    layout = {"train_speed": slice(0, 1), "wheel_speed": slice(1, 5)}
+    v, slip = 0.3, np.array([0.0, 0.026, 0.1, 0.3])                    # m/s
+    obs = np.concatenate([[v], v - slip])[None] / 100.0                 # speeds over 100 m/s
+    assert np.allclose(creep_features(obs, layout, 0.46), slip / 1.0)
+    assert np.allclose(creep_features(obs, layout, 0.46, floor_mps=0.1), slip / v)
+    fast = np.concatenate([[50.0], 50.0 * (1 - np.array([0.0, 0.01, 0.03, 1.0]))])[None] / 100.0
+    assert np.array_equal(creep_features(fast, layout, 0.46), creep_features(fast, layout, 0.46, floor_mps=0.1))
+    assert check_floor(None) == 1.0 and check_floor(0.1) == 0.1
+    for bad in (0.0, -1.0, 20.0, float("inf"), True, "0.1"):
+        with pytest.raises(ValueError, match="creep_floor_mps"):
+            check_floor(bad)
+    with pytest.raises(ValueError, match="creep_floor_mps"):
+        make_training_env("HSBrakeFast-v0", {"creep_floor_mps": 0.1}, seed=0, training=True)
+    venv = make_training_env("HSBrakeFast-v0", {"features": "creep", "creep_floor_mps": 0.1, "n_envs": 1}, seed=0,
+                             training=True)
+    creep_layer = venv
+    while not isinstance(creep_layer, VecCreepFeatures):
+        creep_layer = creep_layer.venv
+    assert creep_layer.floor_mps == 0.1
+
+
 def test_adhesion_estimate_is_the_friction_a_settled_wheel_uses():
     """On a braking wheel in steady rolling, torque over contact force is mu = F / Q times Rw Q0 / max_torque."""
     from agents.features import adhesion_features, policy_features
@@ -760,11 +788,13 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
     predict state exactly as VecCreepFeatures and VecFeatureFilter did in training."""
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
-                         "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: 0.05}")
+                         "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: 0.05}",
+                         "--set", "creep_floor_mps=0.1")
     assert "trained learned" in stdout
     from agents.training import make_training_env
 
     agent, venv, env, obs_t, obs = _replay_pair(out)
+    assert agent.policy.creep_floor_mps == 0.1          # the reloaded agent reads the run's floor
     state = None
     for k in range(40):
         x, _ = agent.policy.transform(obs, None if state is None else state[1], np.array([k == 0]))
