@@ -30,8 +30,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from brake_env.env import SPEED_SCALE_MPS     # HSBrakeEnv observes speeds over this
+
 DEFAULT_FLOOR_MPS = 1.0      # the creep estimate's denominator is max(v, floor)
-SPEED_SCALE_MPS = 100.0      # HSBrakeEnv observes speeds over 100 m/s
 
 __all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_adhesion", "check_floor", "check_saturation", "creep_features", "policy_features",
            "with_creep_estimate"]
