@@ -238,11 +238,10 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
     from agents.protocol import VALIDATION, ProtocolCallback, overall_mean_pct, test_run
-    from agents.training import ProgressBar, SaveNormalization, make_training_env, policy_kwargs_from, schedule_from
+    from agents.training import ProgressBar, SaveNormalization, algo_class, make_training_env, policy_kwargs_from, schedule_from
     from brake_env.studies.runner import warm_numba_cache
 
     out: Path = args.out
@@ -282,8 +281,24 @@ def main(argv: list[str] | None = None) -> int:
                                      env_kwargs=cfg.get("eval_env_kwargs", {}))
     except (ValueError, TypeError) as err:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
+    protocol_callback = None
+    if protocol:
+        unknown = set(protocol) - {"eval_freq", "env", "validation", "test", "restore_rng"}
+        if unknown:
+            raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: protocol keys {sorted(unknown)} are "
+                             "unknown; allowed: eval_freq, env, validation, test, restore_rng")
+        try:
+            protocol_callback = ProtocolCallback(out, int(protocol.get("eval_freq", 100_000)),
+                                                 env_id=protocol.get("env", "HSBrake-v0"),
+                                                 cases=VALIDATION[:protocol.get("validation")],
+                                                 restore_rng=protocol.get("restore_rng", False))
+        except ValueError as err:
+            raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     initial_action = cfg.pop("initial_action", None)
     pretrain_cfg = cfg.pop("pretrain", None)
+    if pretrain_cfg and cfg.get("policy") == "MlpLstmPolicy":
+        raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: pretrain (behaviour cloning) is for "
+                         "MLP policies, not policy: MlpLstmPolicy")
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
                 "num_threads", "action", "torque_rate", "wheel_agents", "shared_action", "feature_filter",
                 "creep_saturation", "adhesion_estimate", "creep_floor_mps"):
@@ -301,7 +316,10 @@ def main(argv: list[str] | None = None) -> int:
 
         cfg["policy"] = WheelSharedPolicy
         cfg["policy_kwargs"].update(wheel_layout(observation_structure(env)))
-    algo_cls = {"ppo": PPO, "sac": SAC, "learned": PPO}[args.algo]
+    try:
+        algo_cls = algo_class(args.algo, cfg.get("policy"))
+    except (ValueError, ImportError) as err:
+        raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     if resume:
         model = algo_cls.load(resume[0], env=env, device=args.device)
         done = resume[2]
@@ -321,8 +339,7 @@ def main(argv: list[str] | None = None) -> int:
                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"), deterministic=True,
                      verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.pkl")),
         ProgressBar(args.timesteps, disable=args.no_progress),
-        *([ProtocolCallback(out, int(protocol.get("eval_freq", 100_000)), env_id=protocol.get("env", "HSBrake-v0"),
-                            cases=VALIDATION[:protocol.get("validation")])] if protocol else []),
+        *([protocol_callback] if protocol else []),
     ])
     t0 = time.perf_counter()
     remaining = max(args.timesteps - done, 0)

@@ -13,13 +13,17 @@ the task is the shortest stop without sliding, and a sliding stop would otherwis
 alone (it did: SAC's all-wheels-sliding stops at about +60 % once outranked its clean ones).
 ``test.json`` also lists which episodes slid.
 ``ProtocolCallback`` evaluates the model every ``eval_freq`` steps on the validation set, writes the
-curve to ``eval/validation.json`` and keeps the best checkpoint; :func:`test_run` scores that
+curve to ``eval/validation.json`` and keeps the best checkpoint (with ``restore_rng``, the global random
+states of torch, numpy and ``random`` are put back after each validation: loading the checkpoint with SB3's
+``load`` re-seeds them with the run's seed, which without it restarts the training's exploration noise and
+minibatch order from the seed's stream after every validation; recipes before version 0.7 ran that way); :func:`test_run` scores that
 checkpoint on the test set into ``test.json`` (what ``python -m agents.aggregate`` reads).
 """
 
 from __future__ import annotations
 
 import json
+import random
 from pathlib import Path
 from typing import Any
 
@@ -72,8 +76,11 @@ class ProtocolCallback(BaseCallback):
     ``RUN/eval/``, score it on the validation set, append to ``eval/validation.json``; keep the best."""
 
     def __init__(self, out: Path, eval_freq: int, cases: list[dict[str, Any]] | None = None,
-                 env_id: str = ENV_ID) -> None:
+                 env_id: str = ENV_ID, restore_rng: bool = False) -> None:
         super().__init__()
+        if not isinstance(restore_rng, bool):
+            raise ValueError(f"protocol.restore_rng = {restore_rng!r}: must be true or false")
+        self.restore_rng = restore_rng
         self.folder = Path(out) / "eval"
         self.eval_freq = int(eval_freq)
         self.cases = cases or VALIDATION
@@ -106,7 +113,10 @@ class ProtocolCallback(BaseCallback):
         norm = self.model.get_vec_normalize_env()
         if norm is not None:
             norm.save(str(self.folder / f"model_vecnormalize_{steps}_steps.pkl"))
-        res = evaluate_cases(load(path), self.cases, self.env_id)
+        saved = _rng_states() if self.restore_rng else None
+        res = evaluate_cases(load(path), self.cases, self.env_id)        # load() re-seeds the global RNGs
+        if saved is not None:
+            _set_rng_states(saved)
         c = self.curve
         c["timesteps"].append(steps)
         c["scenarios"] = res["scenarios"]
@@ -124,6 +134,20 @@ class ProtocolCallback(BaseCallback):
     def _remove(self, steps: int) -> None:
         for name in (f"model_{steps}_steps.zip", f"model_vecnormalize_{steps}_steps.pkl"):
             (self.folder / name).unlink(missing_ok=True)
+
+
+def _rng_states() -> tuple:
+    import torch
+
+    return random.getstate(), np.random.get_state(), torch.get_rng_state()
+
+
+def _set_rng_states(states: tuple) -> None:
+    import torch
+
+    random.setstate(states[0])
+    np.random.set_state(states[1])
+    torch.set_rng_state(states[2])
 
 
 def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | None = None) -> dict[str, Any]:

@@ -73,15 +73,18 @@ class RLAgent(Agent):
     """
 
     def __init__(self, path: str | Path, which: str = "model") -> None:
-        from stable_baselines3 import PPO, SAC
+        from .training import RECURRENT_POLICY, algo_class
 
         model_path, folder, norm_path = _resolve(Path(path), which)
         cfg_path = folder / "config.yml"
         cfg = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else {}
         hyper = cfg.get("hyperparameters") or {}
         self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
-        if self.algo not in ("ppo", "sac", "learned"):
-            raise ValueError(f"{cfg_path}: algo = {self.algo!r}: must be 'ppo', 'sac' or 'learned'")
+        try:
+            model_cls = algo_class(self.algo, hyper.get("policy"))
+        except ValueError as err:
+            raise ValueError(f"{cfg_path}: {err}") from None
+        self.recurrent = hyper.get("policy") == RECURRENT_POLICY
         self.features = hyper.get("features")
         self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
         self.creep_floor_mps = check_floor(hyper.get("creep_floor_mps"))
@@ -90,7 +93,7 @@ class RLAgent(Agent):
         self.action = hyper.get("action", "torque")
         self.wheel_agents = bool(hyper.get("wheel_agents", False))
         self.shared_action = bool(hyper.get("shared_action", False))
-        self.model = {"ppo": PPO, "sac": SAC, "learned": PPO}[self.algo].load(model_path, device="cpu")
+        self.model = model_cls.load(model_path, device="cpu")
         self.obs_rms = None
         if norm_path is not None:
             with norm_path.open("rb") as fh:
@@ -151,13 +154,26 @@ class RLAgent(Agent):
         return obs, state
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """SB3's predict; ``state`` is the feature filter's (None without one: the policies are MLPs)."""
+        """SB3's predict; ``state`` is the feature filter's (None without one), and for a recurrent policy
+        the pair (feature filter's, LSTM's), both restarted at ``episode_start``."""
+        lstm = None
+        if self.recurrent:
+            state, lstm = state if isinstance(state, tuple) and len(state) == 2 else (None, None)
         obs, state = self.transform(observation, state, episode_start)
+        rows = obs.reshape(-1, obs.shape[-1])            # wheel agents: one row per wheel
+        if self.recurrent:
+            starts = np.zeros(rows.shape[0], dtype=bool)
+            if episode_start is not None:
+                starts = np.repeat(np.atleast_1d(episode_start).astype(bool), rows.shape[0] // max(np.size(episode_start), 1))
+            if lstm is None or np.shape(lstm[0])[1] != rows.shape[0]:
+                lstm, starts = None, np.ones(rows.shape[0], dtype=bool)
+            action, lstm = self.model.predict(rows, lstm, starts, deterministic)
+        else:
+            action, _ = self.model.predict(rows, None, None, deterministic)
         if self.shared_action:                           # one value for the four wheels
-            action, _ = self.model.predict(obs, None, None, deterministic)
-            return share_action(action), state
-        if not self.wheel_agents:
-            return self.model.predict(obs, None, None, deterministic)[0], state
-        lead = obs.shape[:-2]                            # the four wheel agents answer one row each
-        action, _ = self.model.predict(obs.reshape(-1, obs.shape[-1]), None, None, deterministic)
-        return action.reshape(*lead, 4), state
+            action = share_action(action)
+        elif self.wheel_agents:                          # the four wheel agents' answers, stacked
+            action = action.reshape(-1, 4)
+        if obs.ndim == 1 or (self.wheel_agents and obs.ndim == 2):
+            action = action[0]
+        return action, ((state, lstm) if self.recurrent else state)

@@ -8,7 +8,7 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
-           "VEC_ENVS", "LinearSchedule", "schedule_from"]
+           "VEC_ENVS", "LinearSchedule", "schedule_from", "algo_class", "RECURRENT_POLICY"]
 
 import gymnasium as gym
 
@@ -25,6 +25,31 @@ def _check_features(name: str | None) -> bool:
     if name == "creep":
         return True
     raise ValueError(f"features = {name!r}: must be 'creep' or 'none'")
+
+
+RECURRENT_POLICY = "MlpLstmPolicy"     # sb3-contrib's RecurrentPPO (an LSTM before the actor's and critic's MLPs)
+
+
+def algo_class(algo: str, policy: Any = None):
+    """The SB3 class of a run: ``sac`` -> SAC; ``ppo`` / ``learned`` -> PPO, or sb3-contrib's RecurrentPPO with
+    ``policy: MlpLstmPolicy`` (a policy with memory: docs/agents.md, version 0.7)."""
+    if algo == "sac":
+        from stable_baselines3 import SAC
+
+        if policy == RECURRENT_POLICY:
+            raise ValueError(f"policy = {RECURRENT_POLICY!r} is for PPO (sb3-contrib's RecurrentPPO), not SAC")
+        return SAC
+    if algo not in ("ppo", "learned"):
+        raise ValueError(f"algo = {algo!r}: must be 'ppo', 'sac' or 'learned'")
+    if policy == RECURRENT_POLICY:
+        try:
+            from sb3_contrib import RecurrentPPO
+        except ImportError as err:
+            raise ImportError(f"policy: {RECURRENT_POLICY} needs sb3-contrib: pip install -e '.[rl]'") from err
+        return RecurrentPPO
+    from stable_baselines3 import PPO
+
+    return PPO
 
 
 def policy_kwargs_from(raw: dict[str, Any]) -> dict[str, Any]:

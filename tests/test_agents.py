@@ -533,6 +533,49 @@ def test_protocol_callback_keeps_only_the_best_and_the_latest_checkpoint(tmp_pat
     assert cb.curve["best"]["timesteps"] == 600
 
 
+def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_reseeds(tmp_path, monkeypatch):
+    """SB3's load re-seeds torch, numpy and random with the run's seed; with restore_rng the training's
+    streams continue after a validation as if it had not happened, without it they restart from the seed."""
+    import random
+
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+
+    import agents.protocol as protocol
+    import agents.rl
+
+    class Model:
+        num_timesteps = 100
+
+        def save(self, path):
+            Path(path).write_text("model")
+
+        def get_vec_normalize_env(self):
+            return None
+
+    monkeypatch.setattr(agents.rl, "load", lambda path: set_random_seed(3))      # what PPO.load does
+    monkeypatch.setattr(protocol, "evaluate_cases",
+                        lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[1.0]]})
+
+    def draws():
+        return torch.rand(3).tolist(), np.random.rand(3).tolist(), [random.random() for _ in range(3)]
+
+    set_random_seed(3)
+    draws()
+    expected = draws()                    # the streams' continuation
+    set_random_seed(3)
+    restarted = draws()
+    for restore, want in ((True, expected), (False, restarted)):
+        cb = protocol.ProtocolCallback(tmp_path / str(restore), 100, restore_rng=restore)
+        cb.model = Model()
+        set_random_seed(3)
+        draws()
+        cb.evaluate()
+        assert draws() == want
+    with pytest.raises(ValueError, match="restore_rng"):
+        protocol.ProtocolCallback(tmp_path, 100, restore_rng="yes")
+
+
 def test_protocol_scores_a_sliding_stop_as_failed():
     from agents.protocol import evaluate_cases
 
@@ -807,3 +850,39 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
     with pytest.raises(ValueError, match="exclude each other"):
         make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
                                              "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
+
+
+def test_recurrent_ppo_recipe_reloads_and_replays_the_training_stack_with_its_lstm_state(tmp_path):
+    """policy: MlpLstmPolicy trains sb3-contrib's RecurrentPPO; the shipped agent carries the LSTM state (and
+    the feature filter's) in its predict state, restarts it at episode_start, and replays the training stack's
+    actions; a reloaded agent gives the same actions, and the state matters (a fresh state acts differently)."""
+    pytest.importorskip("sb3_contrib")
+    out, stdout = _train(tmp_path, "ppo", 512, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "policy=MlpLstmPolicy", "--set", "protocol=null",
+                         "--set", "policy_kwargs={net_arch: [16], lstm_hidden_size: 8, log_std_init: -1.0}",
+                         "--set", "feature_filter={time_constant_s: 0.05}")
+    assert "trained ppo" in stdout
+    from sb3_contrib import RecurrentPPO
+
+    from agents.rl import load
+
+    agent, venv, env, obs_t, obs = _replay_pair(out)
+    assert isinstance(agent.model, RecurrentPPO) and agent.recurrent
+    twin = load(out).bind(env)
+    state = twin_state = lstm_t = None
+    actions = []
+    for k in range(30):
+        start = np.array([k == 0])
+        policy_action, lstm_t = agent.model.predict(obs_t, lstm_t, start, deterministic=True)
+        action, state = agent.predict(obs, state, start)
+        twin_action, twin_state = twin.predict(obs, twin_state, start)
+        assert np.array_equal(action, twin_action), k
+        assert np.allclose(action, np.clip(policy_action[0], -1, 1), atol=1e-5), k
+        actions.append(action)
+        obs_t, *_ = venv.step(policy_action)
+        obs, *_ = env.step(action)
+    filt, lstm = state
+    assert filt.shape[0] == 1 and lstm[0].shape == (1, 1, 8)
+    fresh, _ = agent.predict(obs, None, np.array([True]))
+    carried, _ = agent.predict(obs, state, np.array([False]))
+    assert not np.array_equal(fresh, carried)
