@@ -241,7 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
     from agents.protocol import VALIDATION, ProtocolCallback, overall_mean_pct, test_run
-    from agents.training import ProgressBar, SaveNormalization, algo_class, make_training_env, policy_kwargs_from, schedule_from
+    from agents.training import (ExplorationDecay, ProgressBar, SaveNormalization, algo_class, check_log_std_decay,
+                                 make_training_env, policy_kwargs_from, schedule_from)
     from brake_env.studies.runner import warm_numba_cache
 
     out: Path = args.out
@@ -295,6 +296,10 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as err:
             raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     initial_action = cfg.pop("initial_action", None)
+    try:
+        log_std_decay = check_log_std_decay(cfg.pop("log_std_decay", None))
+    except ValueError as err:
+        raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     pretrain_cfg = cfg.pop("pretrain", None)
     if pretrain_cfg and cfg.get("policy") == "MlpLstmPolicy":
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: pretrain (behaviour cloning) is for "
@@ -340,6 +345,7 @@ def main(argv: list[str] | None = None) -> int:
                      verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.pkl")),
         ProgressBar(args.timesteps, disable=args.no_progress),
         *([protocol_callback] if protocol else []),
+        *([ExplorationDecay(log_std_decay, args.timesteps)] if log_std_decay else []),
     ])
     t0 = time.perf_counter()
     remaining = max(args.timesteps - done, 0)

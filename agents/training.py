@@ -8,7 +8,8 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
-           "VEC_ENVS", "LinearSchedule", "schedule_from", "algo_class", "RECURRENT_POLICY"]
+           "VEC_ENVS", "LinearSchedule", "schedule_from", "algo_class", "RECURRENT_POLICY", "ExplorationDecay",
+           "check_log_std_decay"]
 
 import gymnasium as gym
 
@@ -195,6 +196,50 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
             norm["norm_reward"] = False
         venv = VecNormalize(venv, training=training, **norm)
     return venv
+
+
+def check_log_std_decay(value: Any) -> float | None:
+    """The config's ``log_std_decay`` (nats, None: off), or a ValueError naming it."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value <= 5):
+        raise ValueError(f"log_std_decay = {value!r} is outside the allowed range (0, 5] (nats of log std, e.g. 1.5)")
+    return float(value)
+
+
+class ExplorationDecay(BaseCallback):
+    """``log_std_decay: d`` in a config: lowers the policy's learned log std by ``d * t / T`` at the start of
+    each rollout (``t`` env steps done of the run's ``T``), on top of what the gradient does to it, so that the
+    exploration noise ends ``exp(-d)`` times what it would be. A torque policy trained under its own noise
+    learns the margin that noise needs (docs/agents.md, version 0.7); the deterministic policy that is shipped
+    has none. A resumed run continues the offset from its step count."""
+
+    def __init__(self, decay: float, total_timesteps: int) -> None:
+        super().__init__()
+        self.decay = float(decay)
+        self.total = int(total_timesteps)
+        self.applied: float | None = None
+
+    def _offset(self) -> float:
+        return -self.decay * min(self.model.num_timesteps / max(self.total, 1), 1.0)
+
+    def _on_training_start(self) -> None:
+        if not hasattr(self.model.policy, "log_std"):
+            raise ValueError("log_std_decay needs a policy with a learned log std (PPO's MlpPolicy, gSDE or not)")
+        self.applied = self._offset()          # a resumed run's saved log std already carries its offset
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        target = self._offset()
+        with torch.no_grad():
+            self.model.policy.log_std.add_(target - self.applied)
+        self.applied = target
+        if getattr(self.model, "use_sde", False):        # draw the exploration matrix from the new std
+            self.model.policy.reset_noise(self.model.env.num_envs)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class SaveNormalization(BaseCallback):

@@ -886,3 +886,26 @@ def test_recurrent_ppo_recipe_reloads_and_replays_the_training_stack_with_its_ls
     fresh, _ = agent.predict(obs, None, np.array([True]))
     carried, _ = agent.predict(obs, state, np.array([False]))
     assert not np.array_equal(fresh, carried)
+
+
+def test_exploration_decay_lowers_the_log_std_linearly_over_the_run():
+    """log_std_decay: d lowers the learned log std by d * t / T at each rollout start, on top of the gradient
+    (here none: learning rate 0), and the gSDE exploration matrix is drawn from the lowered std."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.training import ExplorationDecay, check_log_std_decay, make_training_env
+
+    env = make_training_env("HSBrakeFast-v0", {"features": "creep", "n_envs": 2}, 0, training=True)
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, learning_rate=0.0, use_sde=True,
+                policy_kwargs={"log_std_init": -2.0, "net_arch": [8]}, seed=0, device="cpu")
+    before = model.policy.log_std.detach().clone()
+    model.learn(512, callback=ExplorationDecay(1.0, 512))
+    shift = (model.policy.log_std.detach() - before).numpy()
+    assert np.allclose(shift, -1.0 * 384 / 512, atol=1e-6)          # the last rollout starts at 384 of 512 steps
+    assert torch.allclose(model.policy.action_dist.exploration_mat.std(), torch.exp(model.policy.log_std).mean(),
+                          rtol=0.5)
+    assert check_log_std_decay(None) is None and check_log_std_decay(1.5) == 1.5
+    for bad in (0, -1.0, 6.0, True, "1"):
+        with pytest.raises(ValueError, match="log_std_decay"):
+            check_log_std_decay(bad)
