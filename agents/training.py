@@ -199,18 +199,19 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
 
 def check_log_std_decay(value: Any) -> float | None:
-    """The config's ``log_std_decay`` (nats, None: off), or a ValueError naming it."""
+    """The config's ``log_std_decay`` (nats, None: off; negative: the noise grows), or a ValueError naming it."""
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value <= 5):
-        raise ValueError(f"log_std_decay = {value!r} is outside the allowed range (0, 5] (nats of log std, e.g. 1.5)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (-5 <= value <= 5 and value != 0):
+        raise ValueError(f"log_std_decay = {value!r} is outside the allowed range [-5, 5] without 0 "
+                         "(nats of log std, e.g. 1.5; negative makes the noise grow)")
     return float(value)
 
 
 class ExplorationDecay(BaseCallback):
     """``log_std_decay: d`` in a config: lowers the policy's learned log std by ``d * t / T`` at the start of
     each rollout (``t`` env steps done of the run's ``T``), on top of what the gradient does to it, so that the
-    exploration noise ends ``exp(-d)`` times what it would be. A torque policy trained under its own noise
+    exploration noise ends ``exp(-d)`` times what it would be (a negative ``d`` makes it grow). A torque policy trained under its own noise
     learns the margin that noise needs (docs/agents.md, version 0.7); the deterministic policy that is shipped
     has none. A resumed run continues the offset from its step count."""
 

@@ -906,6 +906,7 @@ def test_exploration_decay_lowers_the_log_std_linearly_over_the_run():
     assert torch.allclose(model.policy.action_dist.exploration_mat.std(), torch.exp(model.policy.log_std).mean(),
                           rtol=0.5)
     assert check_log_std_decay(None) is None and check_log_std_decay(1.5) == 1.5
-    for bad in (0, -1.0, 6.0, True, "1"):
+    assert check_log_std_decay(-0.5) == -0.5
+    for bad in (0, -6.0, 6.0, True, "1"):
         with pytest.raises(ValueError, match="log_std_decay"):
             check_log_std_decay(bad)
