@@ -306,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
                          "MLP policies, not policy: MlpLstmPolicy")
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
                 "num_threads", "action", "torque_rate", "wheel_agents", "shared_action", "feature_filter",
-                "creep_saturation", "adhesion_estimate", "creep_floor_mps"):
+                "creep_saturation", "adhesion_estimate", "creep_floor_mps", "creep_wide_saturation"):
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
     try:

@@ -5,12 +5,15 @@ is a small difference of two large normalised inputs, which an MLP resolves poor
 appends, per wheel, ``c_i = (v_ref - w_i Rw) / max(v_ref, 1 m/s)`` clipped to [-1, 1], where
 ``v_ref`` is the observed train speed, or the fastest wheel when the train speed is hidden.
 It is a pure function of the observation, so a saved policy applies it again at predict time.
-Three options change these columns: ``creep_saturation: s`` passes each creep through ``c / (|c| + s)``
+Four options change these columns: ``creep_saturation: s`` passes each creep through ``c / (|c| + s)``
 (the torque policy ``ppo`` uses 2 %: docs/agents.md, version 0.6), ``creep_floor_mps: f`` replaces the
 1 m/s floor of the denominator (below the floor the estimate is the slip velocity over the floor, so a
 wheel that stops turning just before the train reads a steady few per cent; a lower floor shows its
-creep grow), and ``adhesion_estimate: true`` appends each wheel's torque over its contact force
-(:func:`adhesion_features`).
+creep grow), ``adhesion_estimate: true`` appends each wheel's torque over its contact force
+(:func:`adhesion_features`), and ``creep_wide_saturation: w`` appends a second copy of the creeps through
+``c / (|c| + w)`` with a wider scale (0.2: 5 % reads 0.2, 40 % 0.67), after the adhesion estimates: at 2 %
+saturation every creep past 10 % reads 0.83-0.98, so a wheel just past the adhesion peak and one sliding
+at 40 % look almost alike to the policy (docs/agents.md, version 0.7).
 
 The optional feature filter (``feature_filter: {time_constant_s: tau}`` in a config) adds, after the
 creep features, a first-order low-pass copy of every input, ``f_k = f_(k-1) + alpha (x_k - f_(k-1))``
@@ -38,12 +41,13 @@ __all__ = ["CreepFeatures", "FeatureFilter", "adhesion_features", "check_adhesio
            "with_creep_estimate"]
 
 
-def check_saturation(value: Any) -> float | None:
-    """The config's ``creep_saturation`` (None: off), or a ValueError naming it."""
+def check_saturation(value: Any, name: str = "creep_saturation") -> float | None:
+    """The config's ``creep_saturation`` (or ``name``, e.g. ``creep_wide_saturation``; None: off), or a
+    ValueError naming it."""
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0 < value <= 1):
-        raise ValueError(f"creep_saturation = {value!r} is outside the allowed range (0, 1] (a creep, e.g. 0.02)")
+        raise ValueError(f"{name} = {value!r} is outside the allowed range (0, 1] (a creep, e.g. 0.02)")
     return float(value)
 
 
@@ -95,22 +99,29 @@ def adhesion_features(obs: np.ndarray, structure: dict[str, slice]) -> np.ndarra
 
 def policy_features(obs: np.ndarray, structure: dict[str, slice], wheel_radius_m: float,
                     saturation: float | None = None, adhesion: bool = False,
-                    floor_mps: float = DEFAULT_FLOOR_MPS) -> np.ndarray:
+                    floor_mps: float = DEFAULT_FLOOR_MPS, wide: float | None = None) -> np.ndarray:
     """The columns a run appends to HSBrakeEnv's observation: the 4 creep estimates, then (``adhesion``)
-    the 4 adhesion estimates; float32."""
+    the 4 adhesion estimates, then (``wide``) the 4 creeps at the wide saturation; float32."""
     feats = creep_features(obs, structure, wheel_radius_m, saturation, floor_mps)
     if adhesion:
         feats = np.concatenate([feats, adhesion_features(obs, structure)], axis=-1)
+    if wide is not None:
+        feats = np.concatenate([feats, creep_features(obs, structure, wheel_radius_m, wide, floor_mps)], axis=-1)
     return feats.astype(np.float32)
 
 
-def with_creep_estimate(structure: dict[str, slice], n: int, adhesion: bool = False) -> dict[str, slice]:
+def with_creep_estimate(structure: dict[str, slice], n: int, adhesion: bool = False,
+                        wide: bool = False) -> dict[str, slice]:
     """The named slices of an ``n``-wide observation once its 4 creep estimates (and, with ``adhesion``, its
-    4 adhesion estimates) are appended."""
+    4 adhesion estimates; with ``wide``, its 4 wide-saturation creeps) are appended."""
     out = dict(structure)
     out["creep_estimate"] = slice(n, n + 4)
+    k = n + 4
     if adhesion:
-        out["adhesion_estimate"] = slice(n + 4, n + 8)
+        out["adhesion_estimate"] = slice(k, k + 4)
+        k += 4
+    if wide:
+        out["creep_wide"] = slice(k, k + 4)
     return out
 
 

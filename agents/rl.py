@@ -89,6 +89,7 @@ class RLAgent(Agent):
         self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
         self.creep_floor_mps = check_floor(hyper.get("creep_floor_mps"))
         self.adhesion_estimate = check_adhesion(hyper.get("adhesion_estimate"))
+        self.creep_wide = check_saturation(hyper.get("creep_wide_saturation"), "creep_wide_saturation")
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
         self.wheel_agents = bool(hyper.get("wheel_agents", False))
@@ -120,7 +121,7 @@ class RLAgent(Agent):
 
             structure, n = with_command_slice(structure, n), n + 4
         if self.features == "creep":
-            structure = with_creep_estimate(structure, n, self.adhesion_estimate)
+            structure = with_creep_estimate(structure, n, self.adhesion_estimate, self.creep_wide is not None)
         self.structure = structure
         if self.feature_filter:
             self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s, structure)
@@ -134,7 +135,7 @@ class RLAgent(Agent):
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
             feats = policy_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
-                                    self.creep_saturation, self.adhesion_estimate, self.creep_floor_mps)
+                                    self.creep_saturation, self.adhesion_estimate, self.creep_floor_mps, self.creep_wide)
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
                 obs = wheel_observations(obs, self.structure)

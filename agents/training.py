@@ -148,7 +148,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     if vec not in VEC_ENVS:
         raise ValueError(f"vec_env = {vec!r}: must be one of {VEC_ENVS}")
     features = _check_features(cfg.get("features"))
-    for key in ("creep_saturation", "adhesion_estimate", "creep_floor_mps"):
+    for key in ("creep_saturation", "adhesion_estimate", "creep_floor_mps", "creep_wide_saturation"):
         if cfg.get(key) not in (None, False) and not features:
             raise ValueError(f"{key} = {cfg[key]!r} needs features: creep")
     if vec == "batched":
@@ -170,7 +170,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         venv = VecTorqueRate(venv, *rate_settings(cfg.get("torque_rate")))
     if features:
         venv = VecCreepFeatures(venv, cfg.get("creep_saturation"), cfg.get("adhesion_estimate", False),
-                                cfg.get("creep_floor_mps"))
+                                cfg.get("creep_floor_mps"), cfg.get("creep_wide_saturation"))
     if cfg.get("feature_filter"):
         from .vec_env import VecFeatureFilter
 

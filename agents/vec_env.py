@@ -111,26 +111,29 @@ class VecCreepFeatures(VecEnvWrapper):
     """Observations followed by the 4 creep estimates of :func:`agents.features.creep_features`
     (terminal observations too), for any VecEnv of HSBrake envs; ``saturation``: the config's
     ``creep_saturation`` (None: the creeps themselves); ``adhesion``: the config's ``adhesion_estimate``
-    (4 more columns, :func:`agents.features.adhesion_features`); ``floor_mps``: the config's ``creep_floor_mps``."""
+    (4 more columns, :func:`agents.features.adhesion_features`); ``floor_mps``: the config's ``creep_floor_mps``;
+    ``wide``: the config's ``creep_wide_saturation`` (4 more columns, the creeps at that saturation)."""
 
     def __init__(self, venv: VecEnv, saturation: float | None = None, adhesion: bool = False,
-                 floor_mps: float | None = None) -> None:
+                 floor_mps: float | None = None, wide: float | None = None) -> None:
         self.saturation = check_saturation(saturation)
+        self.wide = check_saturation(wide, "creep_wide_saturation")
         self.floor_mps = check_floor(floor_mps)
         self.adhesion = check_adhesion(adhesion)
         base = venv.observation_space
         self._base_structure = observation_structure(venv)
-        self.structure = with_creep_estimate(self._base_structure, base.shape[0], adhesion)
+        self.structure = with_creep_estimate(self._base_structure, base.shape[0], adhesion, self.wide is not None)
         self.wheel_radius_m = float(venv.get_attr("wheel_radius_m", [0])[0])
-        low = np.concatenate([np.full(4, -1.0), np.zeros(4 if adhesion else 0)])
-        high = np.concatenate([np.full(4, 1.0), np.full(4 if adhesion else 0, 4.0)])
+        n_wide = 0 if self.wide is None else 4
+        low = np.concatenate([np.full(4, -1.0), np.zeros(4 if adhesion else 0), np.full(n_wide, -1.0)])
+        high = np.concatenate([np.full(4, 1.0), np.full(4 if adhesion else 0, 4.0), np.full(n_wide, 1.0)])
         space = gym.spaces.Box(np.concatenate([base.low, low.astype(np.float32)]),
                                np.concatenate([base.high, high.astype(np.float32)]), dtype=np.float32)
         super().__init__(venv, observation_space=space)
 
     def _features(self, obs: np.ndarray) -> np.ndarray:
         feats = policy_features(obs, self._base_structure, self.wheel_radius_m, self.saturation, self.adhesion,
-                                self.floor_mps)
+                                self.floor_mps, self.wide)
         return np.concatenate([obs, feats], axis=-1)
 
     def reset(self):

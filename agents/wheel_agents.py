@@ -40,7 +40,7 @@ __all__ = ["N_WHEELS", "WHEEL_KEYS", "TRAIN_KEYS", "wheel_layout", "wheel_observ
 N_WHEELS = 4
 # a wheel's own parts of an observation (those present: "command" only under action: torque_rate) and the
 # train's; REQUIRED are what a wheel agent cannot do without
-WHEEL_KEYS = ("wheel_speed", "contact_force", "torque", "creep_estimate", "adhesion_estimate", "command")
+WHEEL_KEYS = ("wheel_speed", "contact_force", "torque", "creep_estimate", "adhesion_estimate", "creep_wide", "command")
 TRAIN_KEYS = ("train_speed", "deceleration")
 REQUIRED = ("wheel_speed", "contact_force", "torque", "creep_estimate", "train_speed", "deceleration")
 

@@ -832,7 +832,7 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
                          "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: 0.05}",
-                         "--set", "creep_floor_mps=0.1")
+                         "--set", "creep_floor_mps=0.1", "--set", "creep_wide_saturation=0.2")
     assert "trained learned" in stdout
     from agents.training import make_training_env
 
@@ -846,7 +846,8 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
         action, state = agent.predict(obs, state, np.array([k == 0]))
         obs_t, *_ = venv.step(policy_action)
         obs, *_ = env.step(action)
-    assert state[1].shape == (1, 22)                     # the 14 observations, 4 creep and 4 adhesion estimates
+    assert agent.policy.creep_wide == 0.2
+    assert state[1].shape == (1, 26)                     # the 14 observations, 4 creep, 4 adhesion, 4 wide creeps
     with pytest.raises(ValueError, match="exclude each other"):
         make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
                                              "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
@@ -910,3 +911,35 @@ def test_exploration_decay_lowers_the_log_std_linearly_over_the_run():
     for bad in (0, -6.0, 6.0, True, "1"):
         with pytest.raises(ValueError, match="log_std_decay"):
             check_log_std_decay(bad)
+
+
+def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_squeezes():
+    """creep_wide_saturation appends the creeps through c / (|c| + w) after the other features: at w = 0.2,
+    10 % and 40 % creep read 0.33 and 0.67, where the 2 % saturation reads 0.83 and 0.95."""
+    from agents.features import check_saturation, policy_features, with_creep_estimate
+    from agents.training import make_training_env
+
+    layout = {"train_speed": slice(0, 1), "wheel_speed": slice(1, 5)}
+    creep = np.array([0.0, 0.02, 0.10, 0.40])
+    obs = np.concatenate([[50.0], 50.0 * (1 - creep)])[None] / 100.0
+    feats = policy_features(obs, layout, 0.46, saturation=0.02, wide=0.2)
+    assert feats.shape == (1, 8)
+    assert np.allclose(feats[0, :4], creep / (creep + 0.02), atol=1e-6)
+    assert np.allclose(feats[0, 4:], creep / (creep + 0.2), atol=1e-6)
+    assert with_creep_estimate(layout, 5, adhesion=True, wide=True)["creep_wide"] == slice(13, 17)
+    assert check_saturation(None, "creep_wide_saturation") is None
+    with pytest.raises(ValueError, match="creep_wide_saturation"):
+        check_saturation(2.0, "creep_wide_saturation")
+    with pytest.raises(ValueError, match="creep_wide_saturation"):
+        make_training_env("HSBrakeFast-v0", {"creep_wide_saturation": 0.2}, seed=0, training=True)
+    venv = make_training_env("HSBrakeFast-v0", {"features": "creep", "creep_saturation": 0.02,
+                                                "creep_wide_saturation": 0.2, "n_envs": 1}, seed=0, training=True)
+    from agents.vec_env import VecCreepFeatures
+
+    layer = venv
+    while not isinstance(layer, VecCreepFeatures):
+        layer = layer.venv
+    assert layer.wide == 0.2
+    assert layer.observation_space.shape[0] == layer.venv.observation_space.shape[0] + 8
+    assert layer.structure["creep_wide"] == slice(layer.venv.observation_space.shape[0] + 4,
+                                                  layer.venv.observation_space.shape[0] + 8)
