@@ -1,6 +1,6 @@
 """What a bounded torque-rate action admits when the law has a proportional part: slip-pi in velocity form.
 
-    python docs/learning/probes/velocity_pi_check.py RATE_NM_PER_S [DERIVATIVE]
+    python docs/learning/probes/velocity_pi_check.py RATE_NM_PER_S [DERIVATIVE [SPEED_MPS]]
 
 The "policy" sets each wheel's command change per step to slip-pi's PI law written as increments,
 ``dT = s (Kp (e_k - e_(k-1)) + Ki e_k dt)`` with ``e = 2 % - creep`` and the speed schedule ``s = v / 70``
@@ -8,8 +8,8 @@ The "policy" sets each wheel's command change per step to slip-pi's PI law writt
 ``agents.torque_rate`` with a rate bound of RATE. DERIVATIVE is ``exact`` (the law remembers the last creep)
 or ``filter`` (the memoryless form a policy can learn: ``e_k - e_(k-1)`` estimated from the creep minus its
 50 ms low-pass copy, the ``feature_filter`` input of the recipes, ``(c - f) / tau * dt``). It prints the braking
-distance and the locked time per wheel at 70 m/s on dry and wet rail (HSBrake-v0, seed 0); slip-pi gives
-709.0 / 1289.9 m there. docs/agents.md (version 0.7) records the figures.
+distance and the locked time per wheel at SPEED_MPS (default 70 m/s) on dry and wet rail and the sudden change
+(HSBrake-v0, seed 0); slip-pi gives 709.0 / 1289.9 m at 70 m/s dry / wet. docs/agents.md (version 0.7) records the figures.
 """
 
 import math
@@ -26,6 +26,7 @@ from agents.torque_rate import TorqueRateAgent
 
 RATE = float(sys.argv[1])
 MODE = sys.argv[2] if len(sys.argv) > 2 else "exact"
+SPEED = float(sys.argv[3]) if len(sys.argv) > 3 else 70.0
 TAU = 0.05
 
 
@@ -56,7 +57,7 @@ class VelocityPI:
         return np.clip(d_torque / (RATE * self.dt), -1.0, 1.0), state
 
 
-for rail in ("dry", "wet"):
-    env = gym.make("HSBrake-v0", rail=rail, initial_speed_mps=70.0)
+for rail in ("dry", "wet", "change"):
+    env = gym.make("HSBrake-v0", rail=rail, initial_speed_mps=SPEED)
     result = run_episode(env, TorqueRateAgent(VelocityPI(), RATE, 8e3), seed=0)
-    print(rail, MODE, RATE, round(result.braking_distance_m, 1), "m, locked s per wheel:", result.locked_duration_s)
+    print(SPEED, rail, MODE, RATE, round(result.braking_distance_m, 1), "m, locked s per wheel:", result.locked_duration_s)
