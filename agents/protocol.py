@@ -16,8 +16,8 @@ alone (it did: SAC's all-wheels-sliding stops at about +60 % once outranked its 
 curve to ``eval/validation.json`` and keeps the best checkpoint (with ``restore_rng``, the global random
 states of torch, numpy and ``random`` are put back after each validation: loading the checkpoint with SB3's
 ``load`` re-seeds them with the run's seed, which without it restarts the training's exploration noise and
-minibatch order from the seed's stream after every validation; recipes before version 0.7 ran that way); :func:`test_run` scores that
-checkpoint on the test set into ``test.json`` (what ``python -m agents.aggregate`` reads).
+minibatch order from the seed's stream after every validation; recipes before version 0.7 ran that way);
+:func:`test_run` scores that checkpoint on the test set into ``test.json`` (what ``python -m agents.aggregate`` reads).
 """
 
 from __future__ import annotations

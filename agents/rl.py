@@ -135,7 +135,8 @@ class RLAgent(Agent):
             if self.env is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
             feats = policy_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
-                                    self.creep_saturation, self.adhesion_estimate, self.creep_floor_mps, self.creep_wide)
+                                    self.creep_saturation, self.adhesion_estimate, self.creep_floor_mps,
+                                    self.creep_wide)
             obs = np.concatenate([obs, feats], axis=-1)
             if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
                 obs = wheel_observations(obs, self.structure)
@@ -164,8 +165,9 @@ class RLAgent(Agent):
         rows = obs.reshape(-1, obs.shape[-1])            # wheel agents: one row per wheel
         if self.recurrent:
             starts = np.zeros(rows.shape[0], dtype=bool)
-            if episode_start is not None:
-                starts = np.repeat(np.atleast_1d(episode_start).astype(bool), rows.shape[0] // max(np.size(episode_start), 1))
+            if episode_start is not None:                # one flag per env, repeated over its rows
+                flags = np.atleast_1d(episode_start).astype(bool)
+                starts = np.repeat(flags, rows.shape[0] // max(flags.size, 1))
             if lstm is None or np.shape(lstm[0])[1] != rows.shape[0]:
                 lstm, starts = None, np.ones(rows.shape[0], dtype=bool)
             action, lstm = self.model.predict(rows, lstm, starts, deterministic)

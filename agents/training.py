@@ -211,9 +211,9 @@ def check_log_std_decay(value: Any) -> float | None:
 class ExplorationDecay(BaseCallback):
     """``log_std_decay: d`` in a config: lowers the policy's learned log std by ``d * t / T`` at the start of
     each rollout (``t`` env steps done of the run's ``T``), on top of what the gradient does to it, so that the
-    exploration noise ends ``exp(-d)`` times what it would be (a negative ``d`` makes it grow). A torque policy trained under its own noise
-    learns the margin that noise needs (docs/agents.md, version 0.7); the deterministic policy that is shipped
-    has none. A resumed run continues the offset from its step count."""
+    exploration noise ends ``exp(-d)`` times what it would be (a negative ``d`` makes it grow). A torque policy
+    trained under its own noise learns the margin that noise needs, which the shipped deterministic policy does
+    not (docs/agents.md, version 0.7, probes E and G). A resumed run continues the offset from its step count."""
 
     def __init__(self, decay: float, total_timesteps: int) -> None:
         super().__init__()

@@ -503,6 +503,18 @@ def test_protocol_callback_of_a_resumed_run_continues_its_validation_curve(tmp_p
     assert ProtocolCallback(tmp_path / "fresh", 100).curve["timesteps"] == []
 
 
+class _SavingModel:
+    """The part of an SB3 model ProtocolCallback.evaluate touches: save, and no normalisation."""
+
+    num_timesteps = 0
+
+    def save(self, path):
+        Path(path).write_text("model")
+
+    def get_vec_normalize_env(self):
+        return None
+
+
 def test_protocol_callback_keeps_only_the_best_and_the_latest_checkpoint(tmp_path, monkeypatch):
     """Whatever the order of the validation scores, the eval folder ends with the best and the latest."""
     import agents.protocol as protocol
@@ -510,20 +522,11 @@ def test_protocol_callback_keeps_only_the_best_and_the_latest_checkpoint(tmp_pat
 
     scores = iter([5.0, 11.0, 7.0, 3.0, 4.0, 2.0, 6.0, 8.0])
 
-    class Model:
-        num_timesteps = 0
-
-        def save(self, path):
-            Path(path).write_text("model")
-
-        def get_vec_normalize_env(self):
-            return None
-
     monkeypatch.setattr(agents.rl, "load", lambda path: None)
     monkeypatch.setattr(protocol, "evaluate_cases",
                         lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[next(scores)]]})
     cb = protocol.ProtocolCallback(tmp_path, 100)
-    cb.model = Model()
+    cb.model = _SavingModel()
     kept = []
     for step in range(100, 900, 100):
         cb.num_timesteps = step
@@ -544,15 +547,6 @@ def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_re
     import agents.protocol as protocol
     import agents.rl
 
-    class Model:
-        num_timesteps = 100
-
-        def save(self, path):
-            Path(path).write_text("model")
-
-        def get_vec_normalize_env(self):
-            return None
-
     monkeypatch.setattr(agents.rl, "load", lambda path: set_random_seed(3))      # what PPO.load does
     monkeypatch.setattr(protocol, "evaluate_cases",
                         lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[1.0]]})
@@ -567,7 +561,8 @@ def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_re
     restarted = draws()
     for restore, want in ((True, expected), (False, restarted)):
         cb = protocol.ProtocolCallback(tmp_path / str(restore), 100, restore_rng=restore)
-        cb.model = Model()
+        cb.model = _SavingModel()
+        cb.model.num_timesteps = 100
         set_random_seed(3)
         draws()
         cb.evaluate()

@@ -9,7 +9,8 @@ The "policy" sets each wheel's command change per step to slip-pi's PI law writt
 or ``filter`` (the memoryless form a policy can learn: ``e_k - e_(k-1)`` estimated from the creep minus its
 50 ms low-pass copy, the ``feature_filter`` input of the recipes, ``(c - f) / tau * dt``). It prints the braking
 distance and the locked time per wheel at SPEED_MPS (default 70 m/s) on dry and wet rail and the sudden change
-(HSBrake-v0, seed 0); slip-pi gives 709.0 / 1289.9 m at 70 m/s dry / wet. docs/agents.md (version 0.7) records the figures.
+(HSBrake-v0, seed 0); slip-pi gives 709.0 / 1289.9 m at 70 m/s dry / wet. docs/agents.md (version 0.7)
+records the figures.
 """
 
 import math
@@ -60,4 +61,5 @@ class VelocityPI:
 for rail in ("dry", "wet", "change"):
     env = gym.make("HSBrake-v0", rail=rail, initial_speed_mps=SPEED)
     result = run_episode(env, TorqueRateAgent(VelocityPI(), RATE, 8e3), seed=0)
-    print(SPEED, rail, MODE, RATE, round(result.braking_distance_m, 1), "m, locked s per wheel:", result.locked_duration_s)
+    print(SPEED, rail, MODE, RATE, round(result.braking_distance_m, 1), "m, locked s per wheel:",
+          result.locked_duration_s)
