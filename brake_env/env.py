@@ -119,6 +119,12 @@ class HSBrakeEnv(gym.Env):
     The train runs at the initial speed (fixed, or uniform in a range) in its steady response to the
     irregularity (a 1 s run-in), brakes released; the rail condition and the irregularity are fixed
     or drawn per episode. All randomness comes from ``self.np_random`` (seeded by ``reset(seed=...)``).
+    With ``slide_start_probability = p > 0`` (a training option, default 0), each wheel independently
+    starts the episode sliding with probability ``p``: its angular speed is set to ``v (1 - c) / Rw``
+    with the creep ``c`` uniform in ``slide_start_creep`` (default 5-50 %), as if it had slid just
+    before the brake application, so that a policy meets the sliding states its own noise rarely
+    lets it stay in (exploring starts). With ``p = 0`` nothing is drawn, so episodes are unchanged
+    bit for bit.
 
     ## Episode End
 
@@ -154,6 +160,7 @@ class HSBrakeEnv(gym.Env):
       ``torque_rate_weight``, ``shaping_deceleration_mps2`` (0: off), ``terminate_on_lock``,
       ``lock_termination_penalty`` (1.0): the reward and the training options of Rewards;
     - ``max_episode_s``: the time limit (Episode End);
+    - ``slide_start_probability`` (0), ``slide_start_creep`` ((0.05, 0.5)): exploring starts (Starting State);
     - ``simulator_options``: any other simulator option by name (``brake_env.option_names()``);
     - ``render_mode``: ``"rgb_array"`` or ``"human"``.
 
@@ -191,6 +198,8 @@ class HSBrakeEnv(gym.Env):
         lock_termination_penalty: float = 1.0,
         lock_termination_deceleration_mps2: float = 1.0,
         max_episode_s: float | str | None = "auto",
+        slide_start_probability: float = 0.0,
+        slide_start_creep: Sequence[float] = (0.05, 0.5),
         simulator_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -237,6 +246,18 @@ class HSBrakeEnv(gym.Env):
                 or (isinstance(max_episode_s, (int, float)) and math.isfinite(max_episode_s) and max_episode_s > 0)):
             raise ValueError(f"max_episode_s = {max_episode_s!r}: must be 'auto', None (no limit) or a time > 0 s")
         self.max_episode_s = max_episode_s
+        p = slide_start_probability
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not (0.0 <= p <= 1.0):
+            raise ValueError(f"slide_start_probability = {p!r} is outside the allowed range [0, 1]")
+        try:
+            c_lo, c_hi = (float(x) for x in slide_start_creep)
+        except (TypeError, ValueError):
+            raise ValueError(f"slide_start_creep = {slide_start_creep!r}: must be (low, high) creeps with "
+                             "0 < low <= high < 1") from None
+        if not (0.0 < c_lo <= c_hi < 1.0):
+            raise ValueError(f"slide_start_creep = {slide_start_creep!r}: must be (low, high) creeps with "
+                             "0 < low <= high < 1")
+        self.slide_start_probability, self.slide_start_creep = float(p), (c_lo, c_hi)
         for name, value in (("terminate_on_lock", terminate_on_lock), ("observe_train_speed", observe_train_speed)):
             if not isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{name} = {value!r}: must be True or False")
@@ -437,6 +458,8 @@ class HSBrakeEnv(gym.Env):
         self._steps = 0
         self._ended = False
         self._limit_steps = self._episode_limit_steps(self._sim.scenario)
+        if self.slide_start_probability > 0.0:
+            self._slide_start()
         self._potential_now = self._potential()
         self._episode = {"initial_speed_mps": v0, "rail": rail_label, "wet_start_m": wet_start,
                          "irregularity": irr_label}
@@ -448,6 +471,14 @@ class HSBrakeEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _slide_start(self) -> None:
+        """Exploring starts (Starting State): some wheels begin the episode sliding; 8 draws every reset."""
+        chosen = self.np_random.random(4) < self.slide_start_probability
+        creep = self.np_random.uniform(*self.slide_start_creep, size=4)
+        wh, v = self._sim.wh, float(self._sim.sc[S_V])
+        wh[W_OMEGA, chosen] = v * (1.0 - creep[chosen]) / self.wheel_radius_m
+        wh[W_CREEP, chosen] = creep[chosen]
 
     def action_to_torque(self, action: Any) -> np.ndarray:
         """Action in [-1, 1]^4 (clipped) -> commanded torques (N m); a NaN or infinite value raises ValueError.

@@ -276,6 +276,8 @@ def test_the_time_limit_fits_the_scenario_and_truncation_ends_the_episode():
     ({"simulator_options": {"control_interval_s": 0.05}}, "simulator_options has"),
     ({"control_interval_s": 0.0003}, "not a whole number of time steps"),
     ({"simulator_options": {"time_step_s": 5e-3}}, "time_step_s"),
+    ({"slide_start_probability": 1.5}, "slide_start_probability = 1.5"),
+    ({"slide_start_creep": (0.5, 0.1)}, "slide_start_creep"), ({"slide_start_creep": 3}, "slide_start_creep"),
 ])
 def test_bad_env_arguments_are_clear_errors_naming_the_argument(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -298,3 +300,32 @@ def test_simulator_refuses_time_steps_that_give_no_physical_answer():
         brake_env.simulate_braking(11e3, time_step_s=5e-3)
     with pytest.raises(ValueError, match="control_interval_s"):
         brake_env.simulate_braking(11e3, control_interval_s=3e-4)
+
+
+def test_slide_start_begins_episodes_with_sliding_wheels_reproducibly_and_is_off_by_default():
+    """Exploring starts: with probability 1 every wheel starts at a creep in the range, the same for the same
+    seed in the single env and the batched one; with the default 0 the episode is the standard one bit for bit."""
+    from brake_env.vector import HSBrakeVectorEnv
+
+    env = gym.make("HSBrakeFast-v0", slide_start_probability=1.0, slide_start_creep=(0.1, 0.3))
+    obs, _ = env.reset(seed=4)
+    u = env.unwrapped
+    q = u.decode_observation(obs)
+    creep = 1.0 - q["wheel_speed_rad_s"] * u.wheel_radius_m / q["train_speed_mps"]
+    assert np.all((creep > 0.1 - 1e-6) & (creep < 0.3 + 1e-6))
+    assert np.array_equal(env.reset(seed=4)[0], obs)
+    venv = HSBrakeVectorEnv(num_envs=2, track="rigid", irregularity="smooth", slide_start_probability=1.0,
+                            slide_start_creep=(0.1, 0.3))          # HSBrakeFast-v0, batched
+    vobs, _ = venv.reset(seed=4)
+    assert np.array_equal(vobs[0], obs)
+    action = np.full(4, -1.0, dtype=np.float32)             # brakes off: the sliding wheels spin back up
+    single = [env.step(action)[0] for _ in range(20)][-1]
+    batched = [venv.step(np.stack([action, action]))[0] for _ in range(20)][-1]
+    assert np.array_equal(batched[0], single)
+    q = u.decode_observation(single)
+    assert np.all(1.0 - q["wheel_speed_rad_s"] * u.wheel_radius_m / q["train_speed_mps"] < creep)
+    plain, off = gym.make("HSBrakeFast-v0"), gym.make("HSBrakeFast-v0", slide_start_probability=0.0)
+    a, b = plain.reset(seed=4)[0], off.reset(seed=4)[0]
+    assert np.array_equal(a, b)
+    for _ in range(10):
+        assert np.array_equal(plain.step(action)[0], off.step(action)[0])
