@@ -48,8 +48,12 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # PPO from the reward alone on the four torques (no demonstrations, no controller), version 0.6
-    # (docs/agents.md): gSDE exploration held for 10 steps so that it survives the actuator's 0.1 s lag;
+    # PPO from the reward alone on the four torques (no demonstrations, no controller), version 0.7
+    # (docs/agents.md): version 0.6 with the creep features' floor at 0.1 m/s (creep_floor_mps: a wheel that
+    # stops turning just before the train shows its creep growing, so no wheel locks as the train comes to
+    # rest) and the global RNGs restored after each validation (protocol restore_rng, so the exploration
+    # streams do not restart from the seed every 50 k steps). Version 0.6: gSDE exploration held for 10 steps
+    # so that it survives the actuator's 0.1 s lag;
     # saturated creep features (creep_saturation: c / (|c| + 2 %)), which resolve the 0.5-5 % creeps and put a
     # locked wheel next to a runaway slip; gamma 0.995 (a 2 s horizon), because releasing a sliding wheel pays
     # only after 1-3 s of spin-up; the feature filter, the schedules and the training distribution of learned.
@@ -58,6 +62,7 @@ HSBrake-v0:
     action: torque
     features: creep
     creep_saturation: 0.02
+    creep_floor_mps: 0.1
     feature_filter: {time_constant_s: 0.05}
     env_kwargs:
       initial_speed_mps: [50.0, 100.0]
@@ -81,7 +86,7 @@ HSBrake-v0:
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
     initial_action: -0.3
     shaping: {deceleration_mps2: 2.5}
-    protocol: {eval_freq: 50000}
+    protocol: {eval_freq: 50000, restore_rng: true}
     eval_freq: 1000000000
     n_eval_episodes: 1
     checkpoint_freq: 50000

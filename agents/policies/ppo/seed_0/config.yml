@@ -5,6 +5,7 @@ hyperparameters:
   batch_size: 512
   checkpoint_freq: 50000
   clip_range: lin_0.2
+  creep_floor_mps: 0.1
   creep_saturation: 0.02
   ent_coef: 0.0
   env_kwargs:
@@ -45,6 +46,7 @@ hyperparameters:
     - 64
   protocol:
     eval_freq: 50000
+    restore_rng: true
   sde_sample_freq: 10
   shaping:
     deceleration_mps2: 2.5
