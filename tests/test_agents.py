@@ -938,3 +938,27 @@ def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_sq
     assert layer.observation_space.shape[0] == layer.venv.observation_space.shape[0] + 8
     assert layer.structure["creep_wide"] == slice(layer.venv.observation_space.shape[0] + 4,
                                                   layer.venv.observation_space.shape[0] + 8)
+
+
+def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path):
+    """[HSBrake-v0][ppo] of agents/hyperparams.yml (version 0.7), a few rollouts on the full MEM env: the run
+    records the recipe's floor and RNG restore, validates, tests the chosen checkpoint and reloads as a torque
+    agent whose features use the floor."""
+    out = tmp_path / "ppo"
+    cmd = [sys.executable, "train.py", "--algo", "ppo", "--env", "HSBrake-v0", "--timesteps", "512", "--seed", "0",
+           "--out", str(out), "--no-progress", "--set", "n_envs=4", "--set", "batch_size=64",
+           "--set", "protocol={eval_freq: 256, restore_rng: true, validation: 1, test: 1}"]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "test: 1 held-out episodes" in res.stdout
+    hyper = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
+    assert hyper["creep_floor_mps"] == 0.1 and hyper["protocol"]["restore_rng"] is True
+    val = json.loads((out / "eval" / "validation.json").read_text())
+    assert val["timesteps"][:2] == [256, 512] and val["best"] is not None
+    from agents.rl import load
+
+    agent = load(out / "eval" / val["best"]["model"])
+    env = gym.make("HSBrake-v0")
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.bind(env).predict(obs, None, np.array([True]))
+    assert action.shape == (4,) and np.all(np.isfinite(action)) and agent.creep_floor_mps == 0.1
