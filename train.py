@@ -241,8 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
     from agents.protocol import VALIDATION, ProtocolCallback, overall_mean_pct, test_run
-    from agents.training import (ExplorationDecay, ProgressBar, SaveNormalization, algo_class, check_log_std_decay,
-                                 make_training_env, policy_kwargs_from, schedule_from)
+    from agents.training import (CREEP_FEATURE_OPTIONS, RECURRENT_POLICY, ExplorationDecay, ProgressBar,
+                                 SaveNormalization, algo_class, check_log_std_decay, make_training_env,
+                                 policy_kwargs_from, schedule_from)
     from brake_env.studies.runner import warm_numba_cache
 
     out: Path = args.out
@@ -301,12 +302,12 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     pretrain_cfg = cfg.pop("pretrain", None)
-    if pretrain_cfg and cfg.get("policy") == "MlpLstmPolicy":
+    if pretrain_cfg and cfg.get("policy") == RECURRENT_POLICY:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: pretrain (behaviour cloning) is for "
-                         "MLP policies, not policy: MlpLstmPolicy")
+                         f"MLP policies, not policy: {RECURRENT_POLICY}")
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
                 "num_threads", "action", "torque_rate", "wheel_agents", "shared_action", "feature_filter",
-                "creep_saturation", "adhesion_estimate", "creep_floor_mps", "creep_wide_saturation"):
+                *CREEP_FEATURE_OPTIONS):
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
     try:
@@ -344,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"), deterministic=True,
                      verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.pkl")),
         ProgressBar(args.timesteps, disable=args.no_progress),
-        *([protocol_callback] if protocol else []),
+        *([protocol_callback] if protocol_callback is not None else []),
         *([ExplorationDecay(log_std_decay, args.timesteps)] if log_std_decay else []),
     ])
     t0 = time.perf_counter()

@@ -158,6 +158,7 @@ class RLAgent(Agent):
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3's predict; ``state`` is the feature filter's (None without one), and for a recurrent policy
         the pair (feature filter's, LSTM's), both restarted at ``episode_start``."""
+        single = np.ndim(observation) == 1
         lstm = None
         if self.recurrent:
             state, lstm = state if isinstance(state, tuple) and len(state) == 2 else (None, None)
@@ -177,6 +178,6 @@ class RLAgent(Agent):
             action = share_action(action)
         elif self.wheel_agents:                          # the four wheel agents' answers, stacked
             action = action.reshape(-1, 4)
-        if obs.ndim == 1 or (self.wheel_agents and obs.ndim == 2):
+        if single:
             action = action[0]
         return action, ((state, lstm) if self.recurrent else state)

@@ -9,7 +9,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
            "VEC_ENVS", "LinearSchedule", "schedule_from", "algo_class", "RECURRENT_POLICY", "ExplorationDecay",
-           "check_log_std_decay"]
+           "check_log_std_decay", "CREEP_FEATURE_OPTIONS"]
 
 import gymnasium as gym
 
@@ -18,6 +18,8 @@ _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 
 
 FEATURES = ("creep", "none")
+# the config keys that shape the creep features (agents.features), read by VecCreepFeatures and RLAgent
+CREEP_FEATURE_OPTIONS = ("creep_saturation", "adhesion_estimate", "creep_floor_mps", "creep_wide_saturation")
 
 
 def _check_features(name: str | None) -> bool:
@@ -148,7 +150,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     if vec not in VEC_ENVS:
         raise ValueError(f"vec_env = {vec!r}: must be one of {VEC_ENVS}")
     features = _check_features(cfg.get("features"))
-    for key in ("creep_saturation", "adhesion_estimate", "creep_floor_mps", "creep_wide_saturation"):
+    for key in CREEP_FEATURE_OPTIONS:
         if cfg.get(key) not in (None, False) and not features:
             raise ValueError(f"{key} = {cfg[key]!r} needs features: creep")
     if vec == "batched":

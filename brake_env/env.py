@@ -251,10 +251,10 @@ class HSBrakeEnv(gym.Env):
             raise ValueError(f"slide_start_probability = {p!r} is outside the allowed range [0, 1]")
         try:
             c_lo, c_hi = (float(x) for x in slide_start_creep)
+            valid = 0.0 < c_lo <= c_hi < 1.0
         except (TypeError, ValueError):
-            raise ValueError(f"slide_start_creep = {slide_start_creep!r}: must be (low, high) creeps with "
-                             "0 < low <= high < 1") from None
-        if not (0.0 < c_lo <= c_hi < 1.0):
+            valid = False
+        if not valid:
             raise ValueError(f"slide_start_creep = {slide_start_creep!r}: must be (low, high) creeps with "
                              "0 < low <= high < 1")
         self.slide_start_probability, self.slide_start_creep = float(p), (c_lo, c_hi)

@@ -24,6 +24,7 @@ from agents.creep_control import KI_NM_S, KP_NM
 from agents.evaluation import run_episode
 from agents.features import creep_features
 from agents.torque_rate import TorqueRateAgent
+from brake_env.env import SPEED_SCALE_MPS
 
 RATE = float(sys.argv[1])
 MODE = sys.argv[2] if len(sys.argv) > 2 else "exact"
@@ -43,7 +44,7 @@ class VelocityPI:
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         st = self.env.observation_structure
         creep = creep_features(obs, st, self.env.wheel_radius_m)
-        v = np.asarray(obs)[..., st["train_speed"]] * 100.0
+        v = np.asarray(obs)[..., st["train_speed"]] * SPEED_SCALE_MPS
         s = np.maximum(v, 1.0) / 70.0
         if state is None or (episode_start is not None and np.any(episode_start)):
             state = creep.copy()
