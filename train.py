@@ -118,8 +118,11 @@ def plan_resume(out: Path, args: argparse.Namespace) -> tuple[Path, Path | None,
 
 
 def set_initial_action(model, value: float) -> None:
-    """Start the policy's mean action at ``value`` (the bias of its last layer), e.g. a moderate torque
-    below the lock threshold instead of the middle of the range, which locks every wheel."""
+    """Start the policy's mean action at ``value`` for every state, e.g. a moderate torque below the lock
+    threshold instead of the middle of the range, which locks every wheel: the bias of its last layer, whose
+    weights are scaled to 1 % (PPO initialises its action head with that gain already; SAC-family actors with
+    PyTorch's default, which left the start state-dependent by +-0.2-0.5 of the range and put some wheels past
+    the adhesion peak from the first step)."""
     import torch
 
     with torch.no_grad():
@@ -129,6 +132,7 @@ def set_initial_action(model, value: float) -> None:
         else:                                                          # SAC: tanh-squashed mean
             mu = model.policy.actor.mu                                 # Linear, or (gSDE) Linear + Hardtanh
             linear = mu if isinstance(mu, torch.nn.Linear) else [m for m in mu if isinstance(m, torch.nn.Linear)][-1]
+            linear.weight.mul_(0.01)
             linear.bias.fill_(float(torch.atanh(torch.tensor(value))))
 
 
@@ -306,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: pretrain (behaviour cloning) is for "
                          f"MLP policies, not policy: {RECURRENT_POLICY}")
     for key in ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env", "normalize",
-                "num_threads", "action", "torque_rate", "wheel_agents", "shared_action", "feature_filter",
+                "num_threads", "action", "torque_rate", "wheel_agents", "shared_action", "feature_filter", "decision_interval_s",
                 *CREEP_FEATURE_OPTIONS):
         cfg.pop(key, None)
     cfg["policy_kwargs"] = policy_kwargs_from(cfg.get("policy_kwargs", {}))
@@ -323,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg["policy"] = WheelSharedPolicy
         cfg["policy_kwargs"].update(wheel_layout(observation_structure(env)))
     try:
-        algo_cls = algo_class(args.algo, cfg.get("policy"))
+        algo_cls = algo_class(args.algo, cfg.get("policy"), cfg.pop("variant", None))
     except (ValueError, ImportError) as err:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     if resume:

@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .base import Agent
+from .base import Agent, bound_batch
 from .features import FeatureFilter, check_adhesion, check_floor, check_saturation, policy_features, with_creep_estimate
 from .vec_env import share_action
 from .wheel_agents import wheel_observations
 
-__all__ = ["RLAgent", "load"]
+__all__ = ["RLAgent", "HeldAgent", "load"]
 
 
 def _resolve(path: Path, which: str) -> tuple[Path, Path, Path | None]:
@@ -48,6 +48,11 @@ def load(path: str | Path, which: str = "model"):
     targets (``action: creep_target``) comes with its inner loop, and one whose policy sets the torques'
     rate (``action: torque_rate``) with its integrator, so that every agent speaks torques."""
     agent = RLAgent(path, which)
+    if agent.decision_interval_s is not None:
+        if agent.action != "torque" or agent.recurrent:
+            raise ValueError(f"agent {str(path)!r}: decision_interval_s is for torque policies without memory, "
+                             f"not action {agent.action!r}" + (" with an LSTM" if agent.recurrent else ""))
+        return HeldAgent(agent, agent.decision_interval_s)
     if agent.action == "creep_target":
         from .creep_control import CreepTargetAgent
 
@@ -73,7 +78,7 @@ class RLAgent(Agent):
     """
 
     def __init__(self, path: str | Path, which: str = "model") -> None:
-        from .training import RECURRENT_POLICY, algo_class
+        from .training import RECURRENT_POLICY, algo_class, check_decision_interval
 
         model_path, folder, norm_path = _resolve(Path(path), which)
         cfg_path = folder / "config.yml"
@@ -81,7 +86,7 @@ class RLAgent(Agent):
         hyper = cfg.get("hyperparameters") or {}
         self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
         try:
-            model_cls = algo_class(self.algo, hyper.get("policy"))
+            model_cls = algo_class(self.algo, hyper.get("policy"), hyper.get("variant"))
         except ValueError as err:
             raise ValueError(f"{cfg_path}: {err}") from None
         self.recurrent = hyper.get("policy") == RECURRENT_POLICY
@@ -105,6 +110,7 @@ class RLAgent(Agent):
             raise FileNotFoundError(f"{model_path}: its run normalises observations, but no normalisation was saved "
                                     f"with this model (looked for it beside it)")
         self.name = f"{self.algo}:{folder.name}" + ("" if model_path.name == "model.zip" else f"/{model_path.stem}")
+        self.decision_interval_s = check_decision_interval(hyper.get("decision_interval_s"))
         self.feature_filter = hyper.get("feature_filter")
         self.filter = None
         self.env = None
@@ -124,7 +130,9 @@ class RLAgent(Agent):
             structure = with_creep_estimate(structure, n, self.adhesion_estimate, self.creep_wide is not None)
         self.structure = structure
         if self.feature_filter:
-            self.filter = FeatureFilter(self.feature_filter, self.env.control_interval_s, structure)
+            # the filter steps once a decision, as in training
+            self.filter = FeatureFilter(self.feature_filter, self.decision_interval_s or self.env.control_interval_s,
+                                        structure)
         return self
 
     def transform(self, observation: np.ndarray, state: np.ndarray | None = None,
@@ -181,3 +189,57 @@ class RLAgent(Agent):
         if single:
             action = action[0]
         return action, ((state, lstm) if self.recurrent else state)
+
+
+class HeldAgent(Agent):
+    """A policy trained to decide every ``interval_s`` (``decision_interval_s``: its training env's control
+    interval) on an env that steps finer: it asks the policy at the first step of each interval and holds
+    that action for the rest, ``k = interval_s / env.control_interval_s`` steps (a whole number), which is
+    what the training env did inside one control interval. ``state`` is (steps into the episode, held actions,
+    the policy's state), restarted at ``episode_start``."""
+
+    def __init__(self, policy: RLAgent, interval_s: float) -> None:
+        self.policy = policy
+        self.interval_s = float(interval_s)
+        self.name = policy.name
+        self.env = None
+        self.repeat = 1
+
+    def bind(self, env: Any) -> "HeldAgent":
+        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        ratio = self.interval_s / self.env.control_interval_s
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f"decision_interval_s = {self.interval_s!r} is not a whole number (1 or more) of the "
+                             f"env's control_interval_s = {self.env.control_interval_s!r}")
+        self.repeat = int(round(ratio))
+        self.policy.bind(env)
+        return self
+
+    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
+        self.policy.on_reset(env, info)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        batch, single = bound_batch(self, observation, np.float32)
+        n = batch.shape[0]
+        count, held, inner = state if isinstance(state, tuple) and len(state) == 3 else (None, None, None)
+        if count is None or np.shape(count) != (n,):
+            count, held, inner = np.zeros(n, dtype=np.int64), np.zeros((n, 4), dtype=np.float32), None
+        starts = (np.zeros(n, dtype=bool) if episode_start is None
+                  else np.broadcast_to(np.atleast_1d(episode_start).astype(bool), (n,)))
+        count = np.where(starts, 0, count)
+        ask = count % self.repeat == 0
+        if inner is None and not ask.all():
+            raise RuntimeError("HeldAgent.predict: the state was lost mid-interval; pass back the returned state")
+        if ask.any():
+            sub_state = None if inner is None else inner[ask]
+            action, sub_state = self.policy.predict(batch[ask], sub_state, starts[ask], deterministic)
+            held = held.copy()
+            held[ask] = action
+            if sub_state is not None:                    # the feature filter's rows (every row asked at the start)
+                if inner is None:
+                    inner = sub_state
+                else:
+                    inner = inner.copy()
+                    inner[ask] = sub_state
+        out = held.copy()
+        return (out[0] if single else out), (count + 1, held, inner)

@@ -9,7 +9,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
            "VEC_ENVS", "LinearSchedule", "schedule_from", "algo_class", "RECURRENT_POLICY", "ExplorationDecay",
-           "check_log_std_decay", "CREEP_FEATURE_OPTIONS"]
+           "check_log_std_decay", "CREEP_FEATURE_OPTIONS", "SAC_VARIANTS",
+           "check_decision_interval"]
 
 import gymnasium as gym
 
@@ -33,15 +34,32 @@ def _check_features(name: str | None) -> bool:
 RECURRENT_POLICY = "MlpLstmPolicy"     # sb3-contrib's RecurrentPPO (an LSTM before the actor's and critic's MLPs)
 
 
-def algo_class(algo: str, policy: Any = None):
-    """The SB3 class of a run: ``sac`` -> SAC; ``ppo`` / ``learned`` -> PPO, or sb3-contrib's RecurrentPPO with
-    ``policy: MlpLstmPolicy`` (a policy with memory: docs/agents.md, version 0.7)."""
-    if algo == "sac":
-        from stable_baselines3 import SAC
+# the off-policy learners behind ``algo: sac`` (config key ``variant``): SB3's SAC, or sb3-contrib's TQC (a
+# distributional critic whose top quantiles are dropped against overestimation) and CrossQ (batch-renormalised
+# critics without target networks, the actor updated every ``policy_delay`` critic steps)
+SAC_VARIANTS = ("sac", "tqc", "crossq")
 
+
+def algo_class(algo: str, policy: Any = None, variant: Any = None):
+    """The SB3 class of a run: ``sac`` -> SAC, or with ``variant: tqc`` / ``crossq`` sb3-contrib's TQC / CrossQ;
+    ``ppo`` / ``learned`` -> PPO, or sb3-contrib's RecurrentPPO with ``policy: MlpLstmPolicy`` (a policy with
+    memory: docs/agents.md, version 0.7)."""
+    if variant is not None and algo != "sac":
+        raise ValueError(f"variant = {variant!r} is for algo 'sac' (one of {SAC_VARIANTS}), not {algo!r}")
+    if algo == "sac":
         if policy == RECURRENT_POLICY:
             raise ValueError(f"policy = {RECURRENT_POLICY!r} is for PPO (sb3-contrib's RecurrentPPO), not SAC")
-        return SAC
+        if variant in (None, "sac"):
+            from stable_baselines3 import SAC
+
+            return SAC
+        if variant not in SAC_VARIANTS:
+            raise ValueError(f"variant = {variant!r}: must be one of {SAC_VARIANTS}")
+        try:
+            import sb3_contrib
+        except ImportError as err:
+            raise ImportError(f"variant: {variant} needs sb3-contrib: pip install -e '.[rl]'") from err
+        return sb3_contrib.TQC if variant == "tqc" else sb3_contrib.CrossQ
     if algo not in ("ppo", "learned"):
         raise ValueError(f"algo = {algo!r}: must be 'ppo', 'sac' or 'learned'")
     if policy == RECURRENT_POLICY:
@@ -104,6 +122,17 @@ VEC_ENVS = ("batched", "dummy", "subproc")
 ACTIONS = ("torque", "torque_rate", "creep_target")
 
 
+def check_decision_interval(value: Any) -> float | None:
+    """``decision_interval_s`` of a config (None: the env's own control interval, 10 ms): the policy decides
+    every ``value`` seconds (frame skip at the physics level: the training env's ``control_interval_s``), and
+    the shipped agent holds each decision that long on the standard env (:class:`agents.rl.HeldAgent`)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (1e-3 <= float(value) <= 1.0):
+        raise ValueError(f"decision_interval_s = {value!r} is outside the allowed range [0.001, 1] s")
+    return float(value)
+
+
 def training_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """The env keywords of the training distribution: ``env_kwargs`` plus the training-only reward
     options of the config, which are the env's own documented terms (HSBrakeEnv, Rewards):
@@ -140,6 +169,12 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
                          "for the four wheels")
     kwargs = training_env_kwargs(cfg) if training else dict(env_kwargs or {})
+    decision = check_decision_interval(cfg.get("decision_interval_s"))
+    if decision is not None:           # the policy decides every decision_interval_s: the env's control interval
+        if "control_interval_s" in kwargs and float(kwargs["control_interval_s"]) != decision:
+            raise ValueError(f"control_interval_s = {kwargs['control_interval_s']!r} in the env keywords contradicts "
+                             f"decision_interval_s = {decision!r}: set one of them")
+        kwargs["control_interval_s"] = decision
     for key, value in list(kwargs.items()):
         if isinstance(value, list):
             kwargs[key] = tuple(value)

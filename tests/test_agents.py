@@ -231,6 +231,78 @@ def test_sac_training_end_to_end(tmp_path):
     assert r.series["t_s"][-1] == pytest.approx(0.5)
 
 
+@pytest.mark.parametrize("variant", ["tqc", "crossq"])
+def test_sac_variants_train_start_at_the_initial_action_and_reload(tmp_path, variant):
+    """variant: tqc / crossq trains sb3-contrib's TQC / CrossQ under algo sac: the deterministic action starts at
+    initial_action (no gradient step yet), the reloaded agent is that class and gives identical actions, and a
+    variant is refused for PPO and when it is unknown."""
+    pytest.importorskip("sb3_contrib")
+    import sb3_contrib
+
+    from agents.rl import load
+    from agents.training import algo_class
+
+    extra = ["--set", f"variant={variant}", "--set", "learning_starts=10000", "--set", "batch_size=32",
+             "--set", "initial_action=-0.4", "--set", "checkpoint_freq=10000", "--set", "eval_freq=10000"]
+    if variant == "crossq":     # CrossQ has no target network, hence no tau
+        extra += ["--config", str(tmp_path / "crossq.yml")]
+        table = yaml.safe_load((ROOT / "agents" / "hyperparams.yml").read_text())
+        cfg = dict(table["HSBrakeFast-v0"]["sac"], policy_kwargs={"net_arch": {"pi": [16], "qf": [32]}})
+        cfg.pop("tau", None)
+        (tmp_path / "crossq.yml").write_text(yaml.safe_dump({"HSBrakeFast-v0": {"sac": cfg}}))
+    out, stdout = _train(tmp_path, "sac", 200, *extra)
+    assert "trained sac" in stdout
+    env = gym.make("HSBrakeFast-v0")
+    obs, _ = env.reset(seed=0)
+    agent = load(out).bind(env)
+    assert isinstance(agent.model, sb3_contrib.TQC if variant == "tqc" else sb3_contrib.CrossQ)
+    action, _ = agent.predict(obs)
+    assert np.allclose(action, -0.4, atol=0.05)
+    twin = load(out).bind(env)
+    for _ in range(20):
+        action, _ = agent.predict(obs)
+        assert np.array_equal(action, twin.predict(obs)[0])
+        obs, *_ = env.step(action)
+    with pytest.raises(ValueError, match="variant = 'tqc' is for algo 'sac'"):
+        algo_class("ppo", None, "tqc")
+    with pytest.raises(ValueError, match="variant = 'td3'"):
+        algo_class("sac", None, "td3")
+
+
+def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decision(tmp_path):
+    """decision_interval_s: 0.03 trains on a 30 ms control interval; the shipped agent on the 10 ms env asks its
+    policy every third step and holds the action, which replays the training stack's actions and its physics
+    (speed and creeps equal after each decision) with the feature filter stepping once a decision."""
+    from agents.rl import HeldAgent
+    from agents.training import check_decision_interval
+
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "protocol=null", "--set", "decision_interval_s=0.03",
+                         "--set", "feature_filter={time_constant_s: 0.05}",
+                         "--set", "policy_kwargs={net_arch: [16], log_std_init: -1.0}")
+    assert "trained ppo" in stdout
+    agent, venv, env, obs_t, obs = _replay_pair(out)
+    assert isinstance(agent, HeldAgent) and agent.repeat == 3
+    assert agent.policy.filter.alpha == pytest.approx(1.0 - np.exp(-0.03 / 0.05), rel=1e-9)   # one filter step a decision
+    state, seen = None, set()
+    for k in range(40):
+        policy_action, _ = agent.policy.model.predict(obs_t, deterministic=True)
+        for j in range(3):
+            action, state = agent.predict(obs, state, np.array([k == 0 and j == 0]))
+            assert np.allclose(action, np.clip(policy_action[0], -1, 1), atol=1e-5), (k, j)
+            obs, _, _, _, info = env.step(action)
+        seen.add(tuple(np.round(action, 4)))
+        obs_t, _, _, infos = venv.step(policy_action)
+        assert infos[0]["time_s"] == pytest.approx(info["time_s"], abs=1e-9)
+        assert infos[0]["speed_mps"] == pytest.approx(info["speed_mps"], rel=1e-12)
+        assert np.allclose(infos[0]["creep"], info["creep"], rtol=1e-9, atol=1e-12)
+    assert len(seen) > 1                                    # the policy's action changes with the state
+    with pytest.raises(ValueError, match="not a whole number"):
+        agent.bind(gym.make("HSBrakeFast-v0", control_interval_s=0.02))
+    with pytest.raises(ValueError, match="decision_interval_s = 0"):
+        check_decision_interval(0)
+
+
 def test_evaluate_end_to_end_tiny(tmp_path):
     res = subprocess.run(
         [sys.executable, "evaluate.py", "--agents", "constant:9000", "wsp", "--env", "HSBrakeFast-v0",
