@@ -91,35 +91,47 @@ HSBrake-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # SAC from the reward alone on the four torques: gSDE exploration from the first step (SB3's
-    # uniform warm-up actions lock every wheel), a low entropy target, termination on lock charging
-    # the rest of the stop; 16 batched envs, two gradient steps per 16 env steps (docs/agents.md, sac-A..C)
+    # SAC from the reward alone on the four torques, version 0.8 (docs/agents.md): the policy decides every
+    # 50 ms (decision_interval_s: the env's control interval in training; the shipped agent holds each decision
+    # for 5 steps of the standard env), so that one decision moves the applied torque through the 0.1 s
+    # actuator lag enough for the critic to see its effect; the entropy coefficient starts at 1e-5 instead of
+    # SB3's 1.0 (tanh squashing gives the highest entropy at the middle of the range, 12.5 kN m, which locked
+    # every wheel: that pull is what drove every earlier SAC run past the adhesion peak); the start is a
+    # state-independent 6.25 kN m (initial_action, below the wet rail's lock); termination on lock charging the
+    # rest of the stop; gSDE noise held 100 ms; the inputs and training distribution of ppo; 16 batched envs,
+    # 4 gradient steps per 16 decisions
     action: torque
     features: creep
+    creep_saturation: 0.02
+    creep_floor_mps: 0.1
+    feature_filter: {time_constant_s: 0.05}
+    decision_interval_s: 0.05
     env_kwargs:
-      initial_speed_mps: [50.0, 90.0]
+      initial_speed_mps: [50.0, 100.0]
       rail: [dry, wet, change]
-      irregularity: [sinusoid, random]
+      irregularity: [sinusoid, sinusoid, random]
     n_envs: 16
     vec_env: batched
-    normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.98}
     policy: MlpPolicy
-    buffer_size: 300000
+    buffer_size: 1000000
     batch_size: 256
     learning_starts: 5000
     learning_rate: 3.0e-4
-    gamma: 0.99
+    gamma: 0.98
     tau: 0.005
     train_freq: 1
-    gradient_steps: 2
+    gradient_steps: 4
+    ent_coef: auto_1e-5
+    target_entropy: -12.0
     use_sde: true
     use_sde_at_warmup: true
-    target_entropy: -12.0
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
-    initial_action: -0.6
+    sde_sample_freq: 2
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0, activation_fn: tanh}
+    initial_action: -0.5
     shaping: {deceleration_mps2: 2.5}
     terminate_on_lock: 0.3
-    protocol: {eval_freq: 50000}
+    protocol: {eval_freq: 50000, restore_rng: true}
     eval_freq: 1000000000
     n_eval_episodes: 1
     checkpoint_freq: 50000
