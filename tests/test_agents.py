@@ -301,6 +301,11 @@ def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decis
         agent.bind(gym.make("HSBrakeFast-v0", control_interval_s=0.02))
     with pytest.raises(ValueError, match="decision_interval_s = 0"):
         check_decision_interval(0)
+    from agents.training import make_training_env
+
+    with pytest.raises(ValueError, match="contradicts decision_interval_s"):
+        make_training_env("HSBrakeFast-v0", {"decision_interval_s": 0.03, "env_kwargs": {"control_interval_s": 0.02}},
+                          seed=0, training=True)
 
 
 def test_evaluate_end_to_end_tiny(tmp_path):
