@@ -63,6 +63,12 @@ def load_runs(folders: list[Path]) -> list[dict[str, Any]]:
         run = {"folder": str(folder), "test": json.loads(test_path.read_text())}
         val = folder / "eval" / "validation.json"
         run["validation"] = json.loads(val.read_text()) if val.exists() else None
+        cfg = folder / "config.yml"
+        if cfg.exists():                     # a policy deciding every k control steps counts its decisions
+            import yaml
+
+            hyper = (yaml.safe_load(cfg.read_text()) or {}).get("hyperparameters") or {}
+            run["decision_interval_s"] = hyper.get("decision_interval_s")
         runs.append(run)
     return runs
 
@@ -133,7 +139,8 @@ def curves(groups: dict[str, list[dict[str, Any]]], reps: int = 500, seed: int =
             iqm.append(a)
             lo.append(b)
             hi.append(c)
-        out[name] = {"timesteps": steps, "iqm": iqm, "ci_low": lo, "ci_high": hi}
+        out[name] = {"timesteps": steps, "iqm": iqm, "ci_low": lo, "ci_high": hi,
+                     "decision_interval_s": runs[0].get("decision_interval_s")}
     return out
 
 
@@ -145,9 +152,10 @@ def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for name, c in curve_data.items():
-        ax.plot(c["timesteps"], c["iqm"], label=name)
+        dt = c.get("decision_interval_s")
+        ax.plot(c["timesteps"], c["iqm"], label=name if dt is None else f"{name} (a step = {dt * 1e3:g} ms)")
         ax.fill_between(c["timesteps"], c["ci_low"], c["ci_high"], alpha=0.25)
-    ax.set_xlabel("env steps")
+    ax.set_xlabel("env steps (policy decisions: 10 ms unless named)")
     shown = [v for c in curve_data.values() for v in c["ci_low"] + c["iqm"] if math.isfinite(v)]
     if shown and min(shown) > 0:
         ax.set_yscale("log")             # learned agents at +7 % and reward-only ones at +50 % on one axis
