@@ -1017,6 +1017,35 @@ def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_sq
                                                   layer.venv.observation_space.shape[0] + 8)
 
 
+def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
+    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 0.8), a few hundred gradient steps on the full MEM env:
+    the run decides every 50 ms, validates and tests through the protocol on the standard 10 ms env, and reloads
+    as SAC held for five control steps."""
+    from stable_baselines3 import SAC
+
+    from agents.rl import HeldAgent, load
+
+    out = tmp_path / "sac"
+    cmd = [sys.executable, "train.py", "--algo", "sac", "--env", "HSBrake-v0", "--timesteps", "512", "--seed", "0",
+           "--out", str(out), "--no-progress", "--set", "n_envs=4", "--set", "batch_size=64",
+           "--set", "learning_starts=128", "--set", "protocol={eval_freq: 256, restore_rng: true, validation: 1, test: 1}"]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "test: 1 held-out episodes" in res.stdout
+    hyper = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
+    assert hyper["decision_interval_s"] == 0.05 and hyper["ent_coef"] == "auto_1e-5"
+    val = json.loads((out / "eval" / "validation.json").read_text())
+    assert val["timesteps"][:2] == [256, 512] and val["best"] is not None
+    agent = load(out / "eval" / val["best"]["model"])
+    env = gym.make("HSBrake-v0")
+    obs, _ = env.reset(seed=0)
+    agent.bind(env)
+    assert isinstance(agent, HeldAgent) and agent.repeat == 5 and isinstance(agent.policy.model, SAC)
+    action, state = agent.predict(obs, None, np.array([True]))
+    assert action.shape == (4,) and np.all(np.isfinite(action))
+    assert agent.policy.model.ent_coef_optimizer is not None          # automatic, from its small start
+
+
 def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path):
     """[HSBrake-v0][ppo] of agents/hyperparams.yml (version 0.7), a few rollouts on the full MEM env: the run
     records the recipe's floor and RNG restore, validates, tests the chosen checkpoint and reloads as a torque
