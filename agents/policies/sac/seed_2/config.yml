@@ -3,13 +3,18 @@ env: HSBrake-v0
 hyperparameters:
   action: torque
   batch_size: 256
-  buffer_size: 300000
+  buffer_size: 1000000
   checkpoint_freq: 50000
+  creep_floor_mps: 0.1
+  creep_saturation: 0.02
+  decision_interval_s: 0.05
+  ent_coef: auto_1e-5
   env_kwargs:
     initial_speed_mps:
     - 50.0
-    - 90.0
+    - 100.0
     irregularity:
+    - sinusoid
     - sinusoid
     - random
     rail:
@@ -17,26 +22,31 @@ hyperparameters:
     - wet
     - change
   eval_freq: 1000000000
+  feature_filter:
+    time_constant_s: 0.05
   features: creep
-  gamma: 0.99
-  gradient_steps: 2
-  initial_action: -0.6
+  gamma: 0.98
+  gradient_steps: 4
+  initial_action: -0.5
   learning_rate: 0.0003
   learning_starts: 5000
   n_envs: 16
   n_eval_episodes: 1
   normalize:
-    gamma: 0.99
+    gamma: 0.98
     norm_obs: true
     norm_reward: true
   policy: MlpPolicy
   policy_kwargs:
+    activation_fn: tanh
     log_std_init: -3.0
     net_arch:
     - 64
     - 64
   protocol:
     eval_freq: 50000
+    restore_rng: true
+  sde_sample_freq: 2
   shaping:
     deceleration_mps2: 2.5
   target_entropy: -12.0
@@ -47,4 +57,4 @@ hyperparameters:
   use_sde_at_warmup: true
   vec_env: batched
 seed: 2
-timesteps: 200000
+timesteps: 400000
