@@ -326,8 +326,9 @@ def main(argv: list[str] | None = None) -> int:
 
         cfg["policy"] = WheelSharedPolicy
         cfg["policy_kwargs"].update(wheel_layout(observation_structure(env)))
+    variant = cfg.pop("variant", None)
     try:
-        algo_cls = algo_class(args.algo, cfg.get("policy"), cfg.pop("variant", None))
+        algo_cls = algo_class(args.algo, cfg.get("policy"), variant)
     except (ValueError, ImportError) as err:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     if resume:

@@ -48,10 +48,7 @@ def load(path: str | Path, which: str = "model"):
     targets (``action: creep_target``) comes with its inner loop, and one whose policy sets the torques'
     rate (``action: torque_rate``) with its integrator, so that every agent speaks torques."""
     agent = RLAgent(path, which)
-    if agent.decision_interval_s is not None:
-        if agent.action != "torque" or agent.recurrent:
-            raise ValueError(f"agent {str(path)!r}: decision_interval_s is for torque policies without memory, "
-                             f"not action {agent.action!r}" + (" with an LSTM" if agent.recurrent else ""))
+    if agent.decision_interval_s is not None:         # a torque policy without memory (checked in RLAgent)
         return HeldAgent(agent, agent.decision_interval_s)
     if agent.action == "creep_target":
         from .creep_control import CreepTargetAgent
@@ -110,7 +107,10 @@ class RLAgent(Agent):
             raise FileNotFoundError(f"{model_path}: its run normalises observations, but no normalisation was saved "
                                     f"with this model (looked for it beside it)")
         self.name = f"{self.algo}:{folder.name}" + ("" if model_path.name == "model.zip" else f"/{model_path.stem}")
-        self.decision_interval_s = check_decision_interval(hyper.get("decision_interval_s"))
+        try:
+            self.decision_interval_s = check_decision_interval(hyper)
+        except ValueError as err:
+            raise ValueError(f"{cfg_path}: {err}") from None
         self.feature_filter = hyper.get("feature_filter")
         self.filter = None
         self.env = None

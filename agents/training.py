@@ -122,14 +122,21 @@ VEC_ENVS = ("batched", "dummy", "subproc")
 ACTIONS = ("torque", "torque_rate", "creep_target")
 
 
-def check_decision_interval(value: Any) -> float | None:
+def check_decision_interval(cfg: dict[str, Any]) -> float | None:
     """``decision_interval_s`` of a config (None: the env's own control interval, 10 ms): the policy decides
-    every ``value`` seconds (frame skip at the physics level: the training env's ``control_interval_s``), and
-    the shipped agent holds each decision that long on the standard env (:class:`agents.rl.HeldAgent`)."""
+    every that many seconds (frame skip at the physics level: the training env's ``control_interval_s``), and
+    the shipped agent holds each decision that long on the standard env (:class:`agents.rl.HeldAgent`). Only
+    for torque policies without memory: a loop (creep targets, torque rates) or an LSTM would step at the
+    interval in training but not when held."""
+    value = cfg.get("decision_interval_s")
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (1e-3 <= float(value) <= 1.0):
         raise ValueError(f"decision_interval_s = {value!r} is outside the allowed range [0.001, 1] s")
+    action = cfg.get("action", "torque")
+    if action != "torque" or cfg.get("policy") == RECURRENT_POLICY:
+        raise ValueError(f"decision_interval_s = {value!r} is for torque policies without memory, not action "
+                         f"{action!r}" + (f" with policy {RECURRENT_POLICY}" if cfg.get("policy") == RECURRENT_POLICY else ""))
     return float(value)
 
 
@@ -169,7 +176,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
                          "for the four wheels")
     kwargs = training_env_kwargs(cfg) if training else dict(env_kwargs or {})
-    decision = check_decision_interval(cfg.get("decision_interval_s"))
+    decision = check_decision_interval(cfg)
     if decision is not None:           # the policy decides every decision_interval_s: the env's control interval
         if "control_interval_s" in kwargs and float(kwargs["control_interval_s"]) != decision:
             raise ValueError(f"control_interval_s = {kwargs['control_interval_s']!r} in the env keywords contradicts "

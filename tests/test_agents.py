@@ -300,7 +300,9 @@ def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decis
     with pytest.raises(ValueError, match="not a whole number"):
         agent.bind(gym.make("HSBrakeFast-v0", control_interval_s=0.02))
     with pytest.raises(ValueError, match="decision_interval_s = 0"):
-        check_decision_interval(0)
+        check_decision_interval({"decision_interval_s": 0})
+    with pytest.raises(ValueError, match="for torque policies without memory, not action 'creep_target'"):
+        check_decision_interval({"decision_interval_s": 0.03, "action": "creep_target"})
     from agents.training import make_training_env
 
     with pytest.raises(ValueError, match="contradicts decision_interval_s"):
