@@ -18,7 +18,10 @@ at 40 % look almost alike to the policy (docs/agents.md, version 0.7).
 The optional feature filter (``feature_filter: {time_constant_s: tau}`` in a config) adds, after the
 creep features, a first-order low-pass copy of every input, ``f_k = f_(k-1) + alpha (x_k - f_(k-1))``
 with ``alpha = 1 - exp(-dt / tau)``, started at the episode's first observation (``keep_raw: false``
-gives the filtered copy alone). On the paper's 3 m sinusoid the contact forces and the wheel speeds
+gives the filtered copy alone). ``time_constant_s`` may also be a list of time constants, e.g. ``[0.05, 0.5]``:
+one filtered copy of every input per time constant, in that order; a slow copy beside the fast one is a
+memory of the last half second of creeps, torques and forces, from which a memoryless policy can tell how
+much friction the rail gave (docs/agents.md, version 0.9). On the paper's 3 m sinusoid the contact forces and the wheel speeds
 oscillate at ``v / 3 m`` (30 Hz at 90 m/s), which a memoryless policy sampling them every 10 ms
 sees as noise; the filtered copy carries their mean (docs/agents.md, version 0.5). It has state, which
 the training wrapper (:class:`agents.vec_env.VecFeatureFilter`) and the shipped agent
@@ -145,16 +148,24 @@ class CreepFeatures(gym.ObservationWrapper):
 class FeatureFilter:
     """The feature filter of the module docstring for a control interval ``dt`` (s) and inputs laid out as
     ``structure`` (named slices, e.g. ``contact_force``): ``settings`` is the config's ``feature_filter``
-    mapping: ``time_constant_s`` > 0; ``keep_raw`` (default true: the raw inputs stay beside their filtered
-    copy); ``drop_raw``, a list of names whose raw columns the policy does not see (their filtered copy only)."""
+    mapping: ``time_constant_s`` > 0, or a list of up to 4 of them (one filtered copy each); ``keep_raw``
+    (default true: the raw inputs stay beside their filtered copies); ``drop_raw``, a list of names whose raw
+    columns the policy does not see (their filtered copies only). The state is the copies side by side."""
+
+    MAX_COPIES = 4
 
     def __init__(self, settings: dict[str, Any], dt: float, structure: dict[str, slice] | None = None) -> None:
         if not isinstance(settings, dict) or set(settings) - {"time_constant_s", "keep_raw", "drop_raw"}:
-            raise ValueError(f"feature_filter = {settings!r}: must be a mapping with time_constant_s (s, > 0) "
-                             "and optionally keep_raw (true / false) and drop_raw (a list of input names)")
-        tau = settings.get("time_constant_s")
-        if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
-            raise ValueError(f"feature_filter.time_constant_s = {tau!r} is outside the allowed range (0, inf) s")
+            raise ValueError(f"feature_filter = {settings!r}: must be a mapping with time_constant_s (s, > 0, or a "
+                             "list of them) and optionally keep_raw (true / false) and drop_raw (a list of input names)")
+        given = settings.get("time_constant_s")
+        taus = list(given) if isinstance(given, (list, tuple)) else [given]
+        if not 1 <= len(taus) <= self.MAX_COPIES:
+            raise ValueError(f"feature_filter.time_constant_s = {given!r}: give 1 to {self.MAX_COPIES} time constants")
+        for tau in taus:
+            if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
+                raise ValueError(f"feature_filter.time_constant_s = {given!r}: {tau!r} is outside the allowed range "
+                                 "(0, inf) s")
         keep = settings.get("keep_raw", True)
         if not isinstance(keep, bool):
             raise ValueError(f"feature_filter.keep_raw = {keep!r}: must be true or false")
@@ -164,9 +175,11 @@ class FeatureFilter:
         if unknown:
             raise ValueError(f"feature_filter.drop_raw = {drop!r}: {unknown} are not inputs of this policy; "
                              f"allowed: {sorted(known)}")
-        self.time_constant_s, self.keep_raw, self.drop_raw = float(tau), keep, drop
+        self.time_constants_s = tuple(float(tau) for tau in taus)
+        self.time_constant_s, self.keep_raw, self.drop_raw = self.time_constants_s[0], keep, drop
         self._dropped = [known[name] for name in drop]
-        self.alpha = 1.0 - math.exp(-float(dt) / self.time_constant_s)
+        self.alphas = tuple(1.0 - math.exp(-float(dt) / tau) for tau in self.time_constants_s)
+        self.alpha = self.alphas[0]
 
     def raw_columns(self, n: int) -> np.ndarray:
         """The raw columns, of ``n`` inputs, that the policy sees beside the filtered copy."""
@@ -179,23 +192,27 @@ class FeatureFilter:
 
     def width(self, n: int) -> int:
         """The width of the policy's input for ``n`` features."""
-        return len(self.raw_columns(n)) + n
+        return len(self.raw_columns(n)) + len(self.alphas) * n
 
     def apply(self, x: np.ndarray, state: np.ndarray | None, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(policy input, new state) for a batch ``x`` (B, n) of features: rows with ``start`` (or all,
-        when ``state`` is None) restart the filter at ``x``."""
+        when ``state`` is None) restart the filter at ``x``. The state is (B, copies x n)."""
         x = np.asarray(x, dtype=np.float32)
-        if state is None or np.shape(state) != x.shape:
-            new = x.copy()
+        copies = len(self.alphas)
+        target = np.tile(x, (1, copies)) if copies > 1 else x
+        if state is None or np.shape(state) != target.shape:
+            new = target.copy()
         else:
-            new = (state + np.float32(self.alpha) * (x - state)).astype(np.float32)
+            alpha = (np.float32(self.alpha) if copies == 1
+                     else np.repeat(np.asarray(self.alphas, dtype=np.float32), x.shape[-1]))
+            new = (state + alpha * (target - state)).astype(np.float32)
             if start is not None:
                 restart = np.asarray(start, dtype=bool)
-                new[restart] = x[restart]
+                new[restart] = target[restart]
         return np.concatenate([x[:, self.raw_columns(x.shape[-1])], new], axis=-1), new
 
     def space(self, base: gym.spaces.Box) -> gym.spaces.Box:
         """The policy's observation space for features in ``base``."""
-        raw = self.raw_columns(base.shape[0])
-        return gym.spaces.Box(np.concatenate([base.low[raw], base.low]), np.concatenate([base.high[raw], base.high]),
-                              dtype=np.float32)
+        raw, copies = self.raw_columns(base.shape[0]), len(self.alphas)
+        return gym.spaces.Box(np.concatenate([base.low[raw], *[base.low] * copies]),
+                              np.concatenate([base.high[raw], *[base.high] * copies]), dtype=np.float32)

@@ -824,6 +824,35 @@ def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
             FeatureFilter(bad, dt=0.01)
 
 
+def test_feature_filter_with_several_time_constants_keeps_one_low_pass_copy_each():
+    from agents.features import FeatureFilter
+
+    filt = FeatureFilter({"time_constant_s": [0.05, 0.5]}, dt=0.01)
+    fast, slow = 1.0 - np.exp(-0.2), 1.0 - np.exp(-0.02)
+    x1 = np.ones((2, 3), np.float32)
+    out, state = filt.apply(np.zeros((2, 3), np.float32), None, None)
+    assert filt.width(3) == 9 and out.shape == (2, 9) and state.shape == (2, 6)
+    assert filt.space(__import__("gymnasium").spaces.Box(-1.0, 1.0, (3,))).shape == (9,)
+    for _ in range(10):
+        out, state = filt.apply(x1, state, None)
+    assert np.array_equal(out[:, :3], x1)                                            # the raw inputs
+    assert np.allclose(out[:, 3:6], 1.0 - (1.0 - fast) ** 10, rtol=1e-5)             # the 50 ms copy
+    assert np.allclose(out[:, 6:], 1.0 - (1.0 - slow) ** 10, rtol=1e-5)              # the 0.5 s copy
+    out, state = filt.apply(2 * x1, state, np.array([True, False]))
+    assert np.array_equal(out[0, 3:], np.full(6, 2.0)) and np.all(out[1, 6:] < 0.3)  # row 0 restarts, both copies
+    single = FeatureFilter({"time_constant_s": [0.05]}, dt=0.01)                     # a list of one: as a number
+    plain = FeatureFilter({"time_constant_s": 0.05}, dt=0.01)
+    a, sa = single.apply(x1, None, None)
+    b, sb = plain.apply(x1, None, None)
+    for _ in range(3):
+        a, sa = single.apply(x1 * 0.5, sa, None)
+        b, sb = plain.apply(x1 * 0.5, sb, None)
+    assert np.array_equal(a, b)
+    for bad in ([], [0.05, -1.0], [0.05] * 5, [0.05, True]):
+        with pytest.raises(ValueError, match="time_constant_s"):
+            FeatureFilter({"time_constant_s": bad}, dt=0.01)
+
+
 def test_creep_saturation_spreads_the_creeps_that_matter_and_keeps_a_lock_next_to_a_slip():
     from agents.features import check_saturation, creep_features
     from agents.training import make_training_env
@@ -901,11 +930,11 @@ def test_adhesion_estimate_is_the_friction_a_settled_wheel_uses():
 
 
 def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path):
-    """The shipped agent saturates the creep features, adds the adhesion estimates and filters them in its
-    predict state exactly as VecCreepFeatures and VecFeatureFilter did in training."""
+    """The shipped agent saturates the creep features, adds the adhesion estimates and filters them (two
+    time constants) in its predict state exactly as VecCreepFeatures and VecFeatureFilter did in training."""
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
-                         "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: 0.05}",
+                         "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: [0.05, 0.5]}",
                          "--set", "creep_floor_mps=0.1", "--set", "creep_wide_saturation=0.2")
     assert "trained learned" in stdout
     from agents.training import make_training_env
@@ -921,7 +950,8 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
         obs_t, *_ = venv.step(policy_action)
         obs, *_ = env.step(action)
     assert agent.policy.creep_wide == 0.2
-    assert state[1].shape == (1, 26)                     # the 14 observations, 4 creep, 4 adhesion, 4 wide creeps
+    # the 14 observations, 4 creep, 4 adhesion, 4 wide creeps, filtered at 50 ms and at 0.5 s
+    assert state[1].shape == (1, 52) and agent.policy.filter.time_constants_s == (0.05, 0.5)
     with pytest.raises(ValueError, match="exclude each other"):
         make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
                                              "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
