@@ -23,15 +23,21 @@ from brake_env.vector import HSBrakeVectorEnv
 
 from .features import FeatureFilter, check_adhesion, check_floor, check_saturation, policy_features, with_creep_estimate
 
-__all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "make_batched_vec_env", "observation_structure",
+__all__ = ["BatchedVecEnv", "VecCreepFeatures", "VecFeatureFilter", "VecSharedAction", "filtered_structure", "make_batched_vec_env", "observation_structure",
            "share_action"]
 
 
 def observation_structure(venv: VecEnv) -> dict[str, slice]:
     """The named slices of a VecEnv's observations: those of the outermost wrapper that appended its own
     (its ``structure``: the torque-rate commands, the creep features), else the HSBrake env's."""
-    inner = getattr(venv, "structure", None)
-    return dict(inner if inner is not None else venv.get_attr("observation_structure", [0])[0])
+    # walked by hand: SB3's attribute forwarding refuses a name two wrappers define ("ambiguous"), and a
+    # getattr default would then fall through to the HSBrake env's layout
+    layer = venv
+    while layer is not None:
+        if "structure" in vars(layer):
+            return dict(layer.structure)
+        layer = getattr(layer, "venv", None) if isinstance(layer, VecEnvWrapper) else None
+    return dict(venv.get_attr("observation_structure", [0])[0])
 
 
 class BatchedVecEnv(VecEnv):
@@ -147,15 +153,33 @@ class VecCreepFeatures(VecEnvWrapper):
         return self._features(obs), rewards, dones, infos
 
 
+def filtered_structure(structure: dict[str, slice], filt: FeatureFilter, n: int) -> dict[str, slice]:
+    """The named slices of the policy input that ``filt`` makes of ``n`` inputs laid out as ``structure``:
+    each raw part the policy still sees under its own name, then each filtered copy as ``name@tau`` (e.g.
+    ``creep_estimate@0.05``), in the filter's order."""
+    raw = filt.raw_columns(n)
+    position = {int(col): k for k, col in enumerate(raw)}
+    out: dict[str, slice] = {}
+    for name, part in structure.items():
+        if part.start in position:
+            out[name] = slice(position[part.start], position[part.start] + part.stop - part.start)
+    for copy, tau in enumerate(filt.time_constants_s):
+        offset = len(raw) + copy * n
+        for name, part in structure.items():
+            out[f"{name}@{tau:g}"] = slice(offset + part.start, offset + part.stop)
+    return out
+
+
 class VecFeatureFilter(VecEnvWrapper):
     """The policy input with the low-pass copy of :class:`agents.features.FeatureFilter` (``settings``: the
     config's ``feature_filter``), one filter per env, restarted at each episode's first observation; a
     terminal observation is filtered on from the state of its own episode."""
 
     def __init__(self, venv: VecEnv, settings: dict[str, Any]) -> None:
-        self.filter = FeatureFilter(settings, float(venv.get_attr("control_interval_s", [0])[0]),
-                                    observation_structure(venv))
+        inner = observation_structure(venv)
+        self.filter = FeatureFilter(settings, float(venv.get_attr("control_interval_s", [0])[0]), inner)
         super().__init__(venv, observation_space=self.filter.space(venv.observation_space))
+        self.structure = filtered_structure(inner, self.filter, venv.observation_space.shape[0])
         self.state: np.ndarray | None = None
 
     def reset(self):

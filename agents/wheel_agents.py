@@ -48,8 +48,9 @@ REQUIRED = ("wheel_speed", "contact_force", "torque", "creep_estimate", "train_s
 def wheel_layout(structure: dict[str, slice]) -> dict[str, list[list[int]]]:
     """``wheel_slices`` (4-wide per-wheel blocks) and ``shared_slices`` (the train's) of an observation
     structure, in its order: the layout of :func:`wheel_observations` and of ``WheelSharedPolicy``."""
-    wheel = [[s.start, s.stop] for k, s in structure.items() if k in WHEEL_KEYS]
-    shared = [[s.start, s.stop] for k, s in structure.items() if k in TRAIN_KEYS]
+    # a feature filter's copies are named "part@tau" (agents.vec_env.filtered_structure)
+    wheel = [[s.start, s.stop] for k, s in structure.items() if k.split("@")[0] in WHEEL_KEYS]
+    shared = [[s.start, s.stop] for k, s in structure.items() if k.split("@")[0] in TRAIN_KEYS]
     for start, stop in wheel:
         if stop - start != N_WHEELS:
             raise ValueError(f"wheel slice [{start}, {stop}) is not {N_WHEELS} wide")

@@ -570,6 +570,46 @@ def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
     assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
 
 
+def test_wheel_shared_policy_sees_each_wheels_filtered_copies_too(tmp_path):
+    """With a feature filter, each wheel's network gets its own parts of every filtered copy (named
+    ``part@tau`` in the training stack's layout), and still nothing of the other wheels'."""
+    import torch
+
+    from agents.vec_env import filtered_structure
+    from agents.features import FeatureFilter
+
+    layout = {"wheel_speed": slice(0, 4), "train_speed": slice(4, 5), "torque": slice(5, 9)}
+    st = filtered_structure(layout, FeatureFilter({"time_constant_s": [0.05, 0.5], "drop_raw": ["torque"]}, 0.01,
+                                                  layout), 9)
+    assert st == {"wheel_speed": slice(0, 4), "train_speed": slice(4, 5),
+                  "wheel_speed@0.05": slice(5, 9), "train_speed@0.05": slice(9, 10), "torque@0.05": slice(10, 14),
+                  "wheel_speed@0.5": slice(14, 18), "train_speed@0.5": slice(18, 19), "torque@0.5": slice(19, 23)}
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "protocol=null", "--set", "policy=WheelSharedPolicy",
+                         "--set", "feature_filter={time_constant_s: [0.05, 0.5]}",
+                         "--set", "policy_kwargs={hidden: 8, critic_arch: [16], log_std_init: -1.0}")
+    from agents.rl import load
+
+    agent = load(out)
+    policy = agent.model.policy
+    # wheel speed, contact force, torque, creep: raw and two filtered copies; train speed, deceleration: the same
+    assert len(policy._layout[0]) == 12 and len(policy._layout[1]) == 6
+    env = gym.make("HSBrakeFast-v0")
+    agent.bind(env)
+    obs = _braking_observation(env)
+    x = torch.as_tensor(agent.transform(obs)[0][None])
+    n = x.shape[1] // 3                                             # raw inputs, then the two copies
+    force = env.unwrapped.observation_structure["contact_force"]
+    with torch.no_grad():
+        base = policy.get_distribution(x).distribution.mean
+        bumped = x.clone()
+        bumped[0, 2 * n + force.start + 2] += 1.0                    # wheel 3's slow-filtered contact force only
+        moved = policy.get_distribution(bumped).distribution.mean
+    assert ((moved - base).abs()[0] > 1e-7).tolist() == [False, False, True, False]
+    agent2 = load(out).bind(env)
+    assert np.array_equal(agent.predict(obs, None, np.array([True]))[0], agent2.predict(obs, None, np.array([True]))[0])
+
+
 def test_protocol_callback_of_a_resumed_run_continues_its_validation_curve(tmp_path):
     from agents.protocol import ProtocolCallback
 
