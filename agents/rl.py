@@ -11,7 +11,7 @@ import yaml
 
 from .base import Agent, bound_batch
 from .features import FeatureFilter, check_adhesion, check_floor, check_saturation, policy_features, with_creep_estimate
-from .vec_env import share_action
+from .vec_env import filtered_structure, share_action
 from .wheel_agents import wheel_observations
 
 __all__ = ["RLAgent", "HeldAgent", "load"]
@@ -133,6 +133,11 @@ class RLAgent(Agent):
             # the filter steps once a decision, as in training
             self.filter = FeatureFilter(self.feature_filter, self.decision_interval_s or self.env.control_interval_s,
                                         structure)
+            # wheel agents split the filtered input, as VecWheelAgents does over VecFeatureFilter
+            width = max(part.stop for part in structure.values())
+            self.split_structure = filtered_structure(structure, self.filter, width)
+        else:
+            self.split_structure = structure
         return self
 
     def transform(self, observation: np.ndarray, state: np.ndarray | None = None,
@@ -146,8 +151,6 @@ class RLAgent(Agent):
                                     self.creep_saturation, self.adhesion_estimate, self.creep_floor_mps,
                                     self.creep_wide)
             obs = np.concatenate([obs, feats], axis=-1)
-            if self.wheel_agents:                        # one row per wheel (agents.wheel_agents)
-                obs = wheel_observations(obs, self.structure)
         if self.feature_filter:
             if self.filter is None:
                 raise RuntimeError("RLAgent.bind(env) must be called first: the feature filter needs the control interval")
@@ -158,6 +161,8 @@ class RLAgent(Agent):
             obs = out[0] if obs.ndim == 1 else out
         else:
             state = None
+        if self.wheel_agents:                            # one row per wheel (agents.wheel_agents)
+            obs = wheel_observations(obs, self.split_structure)
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)

@@ -169,9 +169,9 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
     from .vec_env import VecCreepFeatures, make_batched_vec_env
 
-    if cfg.get("wheel_agents", False) and cfg.get("feature_filter"):
-        raise ValueError("wheel_agents and feature_filter exclude each other: the per-wheel split knows the "
-                         "unfiltered layout only")
+    if cfg.get("wheel_agents", False) and cfg.get("feature_filter") and not cfg["feature_filter"].get("keep_raw", True):
+        raise ValueError("wheel_agents needs feature_filter's raw inputs (keep_raw: true): each wheel agent's own "
+                         "parts are found by their raw names")
     if cfg.get("wheel_agents", False) and cfg.get("shared_action", False):
         raise ValueError("wheel_agents and shared_action exclude each other: one agent per wheel, or one action "
                          "for the four wheels")

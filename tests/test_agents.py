@@ -992,9 +992,33 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
     assert agent.policy.creep_wide == 0.2
     # the 14 observations, 4 creep, 4 adhesion, 4 wide creeps, filtered at 50 ms and at 0.5 s
     assert state[1].shape == (1, 52) and agent.policy.filter.time_constants_s == (0.05, 0.5)
-    with pytest.raises(ValueError, match="exclude each other"):
+    with pytest.raises(ValueError, match="keep_raw"):
         make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
-                                             "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
+                                             "feature_filter": {"time_constant_s": 0.05, "keep_raw": False}},
+                          seed=0, training=True)
+
+
+def test_wheel_agents_with_a_feature_filter_replay_the_training_stack(tmp_path):
+    """One agent per wheel over the filtered input: each wheel agent sees its own parts of the raw input and
+    of the filtered copy; the shipped agent filters per env, then splits, exactly as VecFeatureFilter and
+    VecWheelAgents do in training, and its four actions are the training stack's four agents' actions."""
+    out, stdout = _train(tmp_path, "ppo", 1024, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "protocol=null", "--set", "wheel_agents=true",
+                         "--set", "feature_filter={time_constant_s: 0.05}")
+    assert "trained ppo" in stdout
+    agent, venv, env, obs_t, obs = _replay_pair(out)
+    # per wheel agent: its 4 parts and the train's 2, raw and filtered, and the one-hot of its position
+    assert venv.num_envs == 4 and obs_t.shape == (4, 2 * 4 + 2 * 2 + 4)
+    state = None
+    for k in range(40):
+        x, _ = agent.transform(obs, state, np.array([k == 0]))
+        assert np.allclose(x, obs_t, atol=1e-5), k
+        policy_action, _ = agent.model.predict(obs_t, deterministic=True)
+        action, state = agent.predict(obs, state, np.array([k == 0]))
+        assert np.allclose(action, policy_action[:, 0], atol=1e-6), k
+        obs_t, *_ = venv.step(policy_action)
+        obs, *_ = env.step(action)
+    assert state.shape == (1, 18)                          # the filter runs per env, before the split
 
 
 def test_recurrent_ppo_recipe_reloads_and_replays_the_training_stack_with_its_lstm_state(tmp_path):
