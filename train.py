@@ -328,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg["policy_kwargs"].update(wheel_layout(observation_structure(env)))
     variant = cfg.pop("variant", None)
     try:
-        algo_cls = algo_class(args.algo, cfg.get("policy"), variant)
+        algo_cls = algo_class(args.algo, cfg.get("policy"), variant, cfg.get("bound_loss"))
     except (ValueError, ImportError) as err:
         raise SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}") from None
     if resume:

@@ -83,7 +83,7 @@ class RLAgent(Agent):
         hyper = cfg.get("hyperparameters") or {}
         self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
         try:
-            model_cls = algo_class(self.algo, hyper.get("policy"), hyper.get("variant"))
+            model_cls = algo_class(self.algo, hyper.get("policy"), hyper.get("variant"), hyper.get("bound_loss"))
         except ValueError as err:
             raise ValueError(f"{cfg_path}: {err}") from None
         self.recurrent = hyper.get("policy") == RECURRENT_POLICY

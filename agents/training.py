@@ -40,10 +40,19 @@ RECURRENT_POLICY = "MlpLstmPolicy"     # sb3-contrib's RecurrentPPO (an LSTM bef
 SAC_VARIANTS = ("sac", "tqc", "crossq")
 
 
-def algo_class(algo: str, policy: Any = None, variant: Any = None):
+def algo_class(algo: str, policy: Any = None, variant: Any = None, bound_loss: Any = None):
     """The SB3 class of a run: ``sac`` -> SAC, or with ``variant: tqc`` / ``crossq`` sb3-contrib's TQC / CrossQ;
-    ``ppo`` / ``learned`` -> PPO, or sb3-contrib's RecurrentPPO with ``policy: MlpLstmPolicy`` (a policy with
-    memory: docs/agents.md, version 0.7)."""
+    ``ppo`` / ``learned`` -> PPO, sb3-contrib's RecurrentPPO with ``policy: MlpLstmPolicy`` (a policy with
+    memory: docs/agents.md, version 0.7), or with ``bound_loss`` :class:`agents.bounded_ppo.BoundedPPO` (a loss
+    on the action mean outside its bounds, version 0.9)."""
+    if bound_loss is not None:
+        from .bounded_ppo import BoundedPPO, check_bound_loss
+
+        check_bound_loss(bound_loss)
+        if algo not in ("ppo", "learned") or policy == RECURRENT_POLICY:
+            raise ValueError(f"bound_loss = {bound_loss!r} is for PPO with an MLP policy, not algo {algo!r} with "
+                             f"policy {policy!r}")
+        return BoundedPPO
     if variant is not None and algo != "sac":
         raise ValueError(f"variant = {variant!r} is for algo 'sac' (one of {SAC_VARIANTS}), not {algo!r}")
     if algo == "sac":

@@ -1164,3 +1164,45 @@ def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     obs, _ = env.reset(seed=0)
     action, _ = agent.bind(env).predict(obs, None, np.array([True]))
     assert action.shape == (4,) and np.all(np.isfinite(action)) and agent.creep_floor_mps == 0.1
+
+
+def test_bound_loss_pulls_the_action_mean_back_inside_the_bounds_and_reloads(tmp_path):
+    """bound_loss charges relu(|mu| - 1)^2 (closed form); a policy whose mean starts at +3 on every wheel is
+    pulled inside by the extra pass, where plain PPO leaves it out; the run reloads as BoundedPPO."""
+    import torch
+
+    from agents.bounded_ppo import BoundedPPO, bound_penalty, check_bound_loss
+    from agents.training import algo_class, make_training_env
+
+    mean = torch.tensor([[0.5, 1.5, -3.0, -1.0]])
+    assert torch.allclose(bound_penalty(mean, -torch.ones(4), torch.ones(4)), torch.tensor([0.25 + 4.0]))
+    assert algo_class("ppo", "MlpPolicy", None, 1.0) is BoundedPPO
+    for bad in (-1.0, float("nan"), "1", True):
+        with pytest.raises(ValueError, match="bound_loss"):
+            check_bound_loss(bad)
+    with pytest.raises(ValueError, match="bound_loss"):
+        algo_class("sac", "MlpPolicy", None, 1.0)
+    cfg = {"features": "creep", "n_envs": 2, "env_kwargs": {"initial_speed_mps": 40.0}}
+    means = {}
+    for coef in (0.0, 10.0):
+        env = make_training_env("HSBrakeFast-v0", cfg, seed=0, training=True)
+        model = BoundedPPO("MlpPolicy", env, bound_loss=coef, n_steps=64, batch_size=64, n_epochs=2, seed=0,
+                           learning_rate=1e-2, policy_kwargs={"net_arch": [16]}, device="cpu")
+        with torch.no_grad():
+            model.policy.action_net.bias.fill_(3.0)
+        model.learn(512)
+        obs = torch.as_tensor(env.reset())
+        with torch.no_grad():
+            means[coef] = model.policy.get_distribution(obs).distribution.mean.numpy()
+    assert np.all(means[0.0] > 2.5)                   # PPO alone: the mean stays outside
+    assert np.all(means[10.0] < means[0.0] - 1.0)      # the bound loss pulls it back
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "protocol=null", "--set", "bound_loss=1.0")
+    from agents.rl import load
+
+    agent = load(out)
+    assert isinstance(agent.model, BoundedPPO) and agent.model.bound_loss == 1.0
+    env = gym.make("HSBrakeFast-v0")
+    agent.bind(env)
+    obs = _braking_observation(env)
+    assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
