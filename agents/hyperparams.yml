@@ -99,7 +99,11 @@ HSBrake-v0:
     # every wheel: that pull is what drove every earlier SAC run past the adhesion peak); the start is a
     # state-independent 6.25 kN m (initial_action, below the wet rail's lock); termination on lock charging the
     # rest of the stop; gSDE noise held 100 ms; the inputs and training distribution of ppo; 16 batched envs,
-    # 4 gradient steps per 16 decisions
+    # 4 gradient steps per 16 decisions. Version 0.9: the rest of the stop a termination cuts short is charged
+    # at 2.5 m/s^2 (lock_termination_deceleration_mps2, the shaping's reference) instead of 1 m/s^2, which
+    # halves what a lock costs against braking on (still more than any clean continuation above 1.25 m/s^2
+    # gains): every seed then stops cleanly from 100 k steps, where two seeds in three of version 0.8 never
+    # braked hard enough to finish their validation stops
     action: torque
     features: creep
     creep_saturation: 0.02
@@ -110,6 +114,7 @@ HSBrake-v0:
       initial_speed_mps: [50.0, 100.0]
       rail: [dry, wet, change]
       irregularity: [sinusoid, sinusoid, random]
+      lock_termination_deceleration_mps2: 2.5
     n_envs: 16
     vec_env: batched
     normalize: {norm_obs: true, norm_reward: true, gamma: 0.98}

@@ -1114,7 +1114,7 @@ def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_sq
 
 
 def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 0.8), a few hundred gradient steps on the full MEM env:
+    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 0.9), a few hundred gradient steps on the full MEM env:
     the run decides every 50 ms, validates and tests through the protocol on the standard 10 ms env, and reloads
     as SAC held for five control steps."""
     from stable_baselines3 import SAC
@@ -1130,6 +1130,11 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert "test: 1 held-out episodes" in res.stdout
     hyper = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
     assert hyper["decision_interval_s"] == 0.05 and hyper["ent_coef"] == "auto_1e-5"
+    assert hyper["env_kwargs"]["lock_termination_deceleration_mps2"] == 2.5 and hyper["terminate_on_lock"] == 0.3
+    from agents.training import make_training_env
+
+    venv = make_training_env("HSBrake-v0", hyper, 0, training=True, n_envs=1)
+    assert venv.get_attr("lock_termination_deceleration_mps2") == [2.5] and venv.get_attr("terminate_on_lock") == [True]
     val = json.loads((out / "eval" / "validation.json").read_text())
     assert val["timesteps"][:2] == [256, 512] and val["best"] is not None
     agent = load(out / "eval" / val["best"]["model"])
