@@ -17,6 +17,7 @@ hyperparameters:
     - sinusoid
     - sinusoid
     - random
+    lock_termination_deceleration_mps2: 2.5
     rail:
     - dry
     - wet
