@@ -176,7 +176,7 @@ class FeatureFilter:
             raise ValueError(f"feature_filter.drop_raw = {drop!r}: {unknown} are not inputs of this policy; "
                              f"allowed: {sorted(known)}")
         self.time_constants_s = tuple(float(tau) for tau in taus)
-        self.time_constant_s, self.keep_raw, self.drop_raw = self.time_constants_s[0], keep, drop
+        self.keep_raw, self.drop_raw = keep, drop
         self._dropped = [known[name] for name in drop]
         self.alphas = tuple(1.0 - math.exp(-float(dt) / tau) for tau in self.time_constants_s)
         self.alpha = self.alphas[0]
@@ -198,13 +198,11 @@ class FeatureFilter:
         """(policy input, new state) for a batch ``x`` (B, n) of features: rows with ``start`` (or all,
         when ``state`` is None) restart the filter at ``x``. The state is (B, copies x n)."""
         x = np.asarray(x, dtype=np.float32)
-        copies = len(self.alphas)
-        target = np.tile(x, (1, copies)) if copies > 1 else x
+        target = np.tile(x, (1, len(self.alphas)))          # one copy of the inputs per time constant
         if state is None or np.shape(state) != target.shape:
-            new = target.copy()
+            new = target
         else:
-            alpha = (np.float32(self.alpha) if copies == 1
-                     else np.repeat(np.asarray(self.alphas, dtype=np.float32), x.shape[-1]))
+            alpha = np.repeat(np.asarray(self.alphas, dtype=np.float32), x.shape[-1])
             new = (state + alpha * (target - state)).astype(np.float32)
             if start is not None:
                 restart = np.asarray(start, dtype=bool)
