@@ -53,8 +53,11 @@ def scenario_label(sc: dict[str, Any]) -> str:
     return f"{sc['initial_speed_mps']:g} m/s {sc['rail']}"
 
 
-def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5) -> EpisodeResult:
-    """Run one episode with ``agent`` (SB3 predict protocol) from ``env.reset(seed=seed)``."""
+def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5, measure: bool = True) -> EpisodeResult:
+    """Run one episode with ``agent`` (SB3 predict protocol) from ``env.reset(seed=seed)``. With
+    ``measure`` false the per-step measurements (maximum creep, adhesion utilisation) are skipped and
+    read NaN: the distances, lock times and return are the same, for the protocol's scoring, which needs
+    only those."""
     u = env.unwrapped
     agent.bind(env)
     obs, info = env.reset(seed=seed)
@@ -78,7 +81,7 @@ def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5) -> Episod
         ret += reward
         k += 1
         v = info["speed_mps"]
-        if v > cutoff:
+        if measure and v > cutoff:
             max_creep = max(max_creep, float(np.max(np.abs(info["creep"]))))
             rows = np.array([table[stretch_index(info["travel_m"] + r, starts)] for r in r_wheel])
             peak = peak_adhesion_forces(np.full(4, v), info["contact_force_n"], rows, cg0, tr.static_wheel_load)

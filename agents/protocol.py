@@ -57,7 +57,7 @@ def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> 
     for case in cases:
         env = gym.make(env_id, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
         try:
-            r = run_episode(env, agent, case["seed"], record_every=10**9)
+            r = run_episode(env, agent, case["seed"], record_every=10**9, measure=False)
         finally:
             env.close()
         sliding = any(t is not None for t in r.lock_time_s)

@@ -97,6 +97,7 @@ class RLAgent(Agent):
         self.wheel_agents = bool(hyper.get("wheel_agents", False))
         self.shared_action = bool(hyper.get("shared_action", False))
         self.model = model_cls.load(model_path, device="cpu")
+        self._lean = _lean_policy(self.model) if not self.recurrent else None
         self.obs_rms = None
         if norm_path is not None:
             with norm_path.open("rb") as fh:
@@ -185,6 +186,8 @@ class RLAgent(Agent):
             if lstm is None or np.shape(lstm[0])[1] != rows.shape[0]:
                 lstm, starts = None, np.ones(rows.shape[0], dtype=bool)
             action, lstm = self.model.predict(rows, lstm, starts, deterministic)
+        elif deterministic and self._lean is not None:
+            action = self._lean(rows)
         else:
             action, _ = self.model.predict(rows, None, None, deterministic)
         if self.shared_action:                           # one value for the four wheels
@@ -194,6 +197,32 @@ class RLAgent(Agent):
         if single:
             action = action[0]
         return action, ((state, lstm) if self.recurrent else state)
+
+
+def _lean_policy(model):
+    """For a plain SB3 ``ActorCriticPolicy`` (PPO's ``MlpPolicy``, unsquashed): a function giving the
+    deterministic action of a batch of rows, bit for bit SB3's ``predict(deterministic=True)`` (the same
+    modules on the same float32 input, then the clip to the action space), without its per-call costs
+    (``set_training_mode`` walking the modules, the checks, building the action distribution), which made
+    up two thirds of an evaluation step's policy time. Any other policy (SAC's actor, ``WheelSharedPolicy``,
+    squashed outputs): None, and SB3's own predict is used."""
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    policy = model.policy
+    if type(policy) is not ActorCriticPolicy or policy.squash_output:
+        return None
+    policy.set_training_mode(False)
+    low, high = model.action_space.low, model.action_space.high
+    shape = model.action_space.shape
+
+    def act(rows: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            features = policy.extract_features(torch.as_tensor(rows), policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        return np.clip(mean.numpy().reshape((-1, *shape)), low, high)
+
+    return act
 
 
 class HeldAgent(Agent):
