@@ -99,7 +99,7 @@ def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5, measure: 
     return EpisodeResult(
         agent=getattr(agent, "name", type(agent).__name__), scenario=summary["scenario"], seed=seed,
         stopped=summary["stopped"], braking_distance_m=dist, braking_time_s=summary["braking_time_s"],
-        locked_duration_s=summary["locked_duration_s"], max_creep=max_creep,
+        locked_duration_s=summary["locked_duration_s"], max_creep=max_creep if measure else math.nan,
         adhesion_utilisation=float(np.sum(used) / np.sum(avail)) if avail else math.nan,
         daf_leading=summary["daf"][0], daf_trailing=summary["daf"][3], limit_distance_m=limit,
         over_limit_pct=(100.0 * (dist / limit - 1.0)) if dist else None, episode_return=ret,

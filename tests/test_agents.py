@@ -1211,3 +1211,43 @@ def test_bound_loss_pulls_the_action_mean_back_inside_the_bounds_and_reloads(tmp
     agent.bind(env)
     obs = _braking_observation(env)
     assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
+
+
+@pytest.mark.parametrize("policy_kwargs", [{"net_arch": [16, 16]}, {"net_arch": {"pi": [], "vf": [16]}}])
+@pytest.mark.parametrize("use_sde", [False, True])
+def test_lean_deterministic_predict_is_bit_for_bit_sb3s(policy_kwargs, use_sde):
+    """The evaluation's lean path for plain PPO policies (agents.rl._lean_policy) gives SB3's deterministic
+    action exactly, clip included (means pushed past both bounds), for float32 and float64 rows; policies it
+    does not cover (SAC's actor, a subclass such as WheelSharedPolicy, a squashed output) keep SB3's predict."""
+    from stable_baselines3 import PPO, SAC
+
+    from agents.rl import _lean_policy
+    from agents.wheel_policy import WheelSharedPolicy
+
+    env = gym.make("HSBrakeFast-v0")
+    model = PPO("MlpPolicy", env, use_sde=use_sde, policy_kwargs=policy_kwargs, seed=0, device="cpu")
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.bias.copy_(torch.tensor([3.0, -3.0, 0.2, 0.0]))
+    act = _lean_policy(model)
+    assert act is not None
+    rows = np.random.default_rng(1).normal(0.0, 2.0, (64, env.observation_space.shape[0]))
+    for batch in (rows.astype(np.float32), rows, rows[:1].astype(np.float32)):
+        lean = act(batch)
+        assert lean.dtype == np.float32 and lean.shape == (batch.shape[0], 4)
+        assert np.array_equal(lean, model.predict(batch, deterministic=True)[0])
+    assert np.any(lean == 1.0) and np.any(lean == -1.0)
+    assert _lean_policy(SAC("MlpPolicy", env, seed=0, device="cpu", buffer_size=100)) is None
+    assert _lean_policy(PPO("MlpPolicy", env, use_sde=True, policy_kwargs={"squash_output": True}, seed=0,
+                            device="cpu")) is None
+    assert not issubclass(type(model.policy), WheelSharedPolicy)
+
+
+def test_protocol_scoring_without_measurements_keeps_distance_locks_and_return():
+    env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0, rail="wet")
+    full = run_episode(env, SlipPI(), 3)
+    lean = run_episode(env, SlipPI(), 3, measure=False)
+    assert lean.braking_distance_m == full.braking_distance_m and lean.over_limit_pct == full.over_limit_pct
+    assert lean.lock_time_s == full.lock_time_s and lean.episode_return == full.episode_return
+    assert np.isnan(lean.max_creep) and np.isnan(lean.adhesion_utilisation) and full.max_creep > 0
