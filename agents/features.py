@@ -150,14 +150,18 @@ class FeatureFilter:
     ``structure`` (named slices, e.g. ``contact_force``): ``settings`` is the config's ``feature_filter``
     mapping: ``time_constant_s`` > 0, or a list of up to 4 of them (one filtered copy each); ``keep_raw``
     (default true: the raw inputs stay beside their filtered copies); ``drop_raw``, a list of names whose raw
-    columns the policy does not see (their filtered copies only). The state is the copies side by side."""
+    columns the policy does not see (their filtered copies only); ``drop``, a list of names the policy does
+    not see at all (neither raw nor filtered: a smaller input, e.g. only the torques, creeps and speed that a
+    slip law needs). The state is the copies of every input side by side (dropped ones included, so the
+    state's layout does not depend on the selection)."""
 
     MAX_COPIES = 4
 
     def __init__(self, settings: dict[str, Any], dt: float, structure: dict[str, slice] | None = None) -> None:
-        if not isinstance(settings, dict) or set(settings) - {"time_constant_s", "keep_raw", "drop_raw"}:
+        if not isinstance(settings, dict) or set(settings) - {"time_constant_s", "keep_raw", "drop_raw", "drop"}:
             raise ValueError(f"feature_filter = {settings!r}: must be a mapping with time_constant_s (s, > 0, or a "
-                             "list of them) and optionally keep_raw (true / false) and drop_raw (a list of input names)")
+                             "list of them) and optionally keep_raw (true / false), drop_raw and drop (lists of "
+                             "input names)")
         given = settings.get("time_constant_s")
         taus = list(given) if isinstance(given, (list, tuple)) else [given]
         if not 1 <= len(taus) <= self.MAX_COPIES:
@@ -169,15 +173,23 @@ class FeatureFilter:
         keep = settings.get("keep_raw", True)
         if not isinstance(keep, bool):
             raise ValueError(f"feature_filter.keep_raw = {keep!r}: must be true or false")
-        drop = list(settings.get("drop_raw") or [])
         known = dict(structure or {})
-        unknown = [name for name in drop if name not in known]
-        if unknown:
-            raise ValueError(f"feature_filter.drop_raw = {drop!r}: {unknown} are not inputs of this policy; "
-                             f"allowed: {sorted(known)}")
+        lists = {}
+        for key in ("drop_raw", "drop"):
+            names = settings.get(key) or []
+            if not isinstance(names, (list, tuple)) or not all(isinstance(name, str) for name in names):
+                raise ValueError(f"feature_filter.{key} = {names!r}: must be a list of input names")
+            unknown = [name for name in names if name not in known]
+            if unknown:
+                raise ValueError(f"feature_filter.{key} = {list(names)!r}: {unknown} are not inputs of this policy; "
+                                 f"allowed: {sorted(known)}")
+            lists[key] = list(names)
+        if known and set(lists["drop"]) >= set(known):
+            raise ValueError(f"feature_filter.drop = {lists['drop']!r}: drops every input of this policy")
         self.time_constants_s = tuple(float(tau) for tau in taus)
-        self.keep_raw, self.drop_raw = keep, drop
-        self._dropped = [known[name] for name in drop]
+        self.keep_raw, self.drop_raw, self.drop = keep, lists["drop_raw"], lists["drop"]
+        self._dropped = [known[name] for name in self.drop_raw + self.drop]
+        self._gone = [known[name] for name in self.drop]
         self.alphas = tuple(1.0 - math.exp(-float(dt) / tau) for tau in self.time_constants_s)
         self.alpha = self.alphas[0]
 
@@ -190,9 +202,21 @@ class FeatureFilter:
             keep[part] = False
         return np.flatnonzero(keep)
 
+    def copy_columns(self, n: int) -> np.ndarray:
+        """The columns, of ``n`` inputs, whose filtered copies the policy sees (all but ``drop``)."""
+        keep = np.ones(n, dtype=bool)
+        for part in self._gone:
+            keep[part] = False
+        return np.flatnonzero(keep)
+
     def width(self, n: int) -> int:
         """The width of the policy's input for ``n`` features."""
-        return len(self.raw_columns(n)) + len(self.alphas) * n
+        return len(self.raw_columns(n)) + len(self.alphas) * len(self.copy_columns(n))
+
+    def _shown(self, n: int) -> np.ndarray:
+        """The columns of (raw inputs, copies side by side) that make up the policy's input."""
+        copies = self.copy_columns(n)
+        return np.concatenate([self.raw_columns(n), *[n * (1 + k) + copies for k in range(len(self.alphas))]])
 
     def apply(self, x: np.ndarray, state: np.ndarray | None, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(policy input, new state) for a batch ``x`` (B, n) of features: rows with ``start`` (or all,
@@ -207,10 +231,12 @@ class FeatureFilter:
             if start is not None:
                 restart = np.asarray(start, dtype=bool)
                 new[restart] = target[restart]
-        return np.concatenate([x[:, self.raw_columns(x.shape[-1])], new], axis=-1), new
+        if not self._gone:
+            return np.concatenate([x[:, self.raw_columns(x.shape[-1])], new], axis=-1), new
+        return np.concatenate([x, new], axis=-1)[:, self._shown(x.shape[-1])], new
 
     def space(self, base: gym.spaces.Box) -> gym.spaces.Box:
         """The policy's observation space for features in ``base``."""
-        raw, copies = self.raw_columns(base.shape[0]), len(self.alphas)
-        return gym.spaces.Box(np.concatenate([base.low[raw], *[base.low] * copies]),
-                              np.concatenate([base.high[raw], *[base.high] * copies]), dtype=np.float32)
+        shown, copies = self._shown(base.shape[0]), len(self.alphas)
+        return gym.spaces.Box(np.concatenate([base.low, *[base.low] * copies])[shown],
+                              np.concatenate([base.high, *[base.high] * copies])[shown], dtype=np.float32)

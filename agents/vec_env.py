@@ -163,10 +163,13 @@ def filtered_structure(structure: dict[str, slice], filt: FeatureFilter, n: int)
     for name, part in structure.items():
         if part.start in position:
             out[name] = slice(position[part.start], position[part.start] + part.stop - part.start)
+    copies = filt.copy_columns(n)
+    inside = {int(col): k for k, col in enumerate(copies)}
     for copy, tau in enumerate(filt.time_constants_s):
-        offset = len(raw) + copy * n
+        offset = len(raw) + copy * len(copies)
         for name, part in structure.items():
-            out[f"{name}@{tau:g}"] = slice(offset + part.start, offset + part.stop)
+            if part.start in inside:
+                out[f"{name}@{tau:g}"] = slice(offset + inside[part.start], offset + inside[part.start] + part.stop - part.start)
     return out
 
 

@@ -858,6 +858,27 @@ def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
     assert part.width(3) == 4 and np.array_equal(out[0], [1.0, 1.0, 2.0, 3.0])   # raw "a", then all filtered
     with pytest.raises(ValueError, match="drop_raw"):
         FeatureFilter({"time_constant_s": 0.05, "drop_raw": ["c"]}, dt=0.01, structure=layout)
+    # drop: neither raw nor filtered; the state still filters every input
+    from agents.vec_env import filtered_structure
+
+    x = np.array([[1.0, 2.0, 3.0]], np.float32)
+    gone = FeatureFilter({"time_constant_s": [0.05, 0.5], "drop": ["a"]}, dt=0.01, structure=layout)
+    out, state = gone.apply(x, None, None)
+    assert gone.width(3) == 6 and np.array_equal(out[0], [2.0, 3.0] * 3) and state.shape == (1, 6)
+    full = FeatureFilter({"time_constant_s": [0.05, 0.5]}, dt=0.01, structure=layout)
+    ref, ref_state = full.apply(x, None, None)
+    for k in range(5):                                    # the kept columns of the unselected filter, exactly
+        out, state = gone.apply(x * k, state, None)
+        ref, ref_state = full.apply(x * k, ref_state, None)
+        assert np.array_equal(out, ref[:, [1, 2, 4, 5, 7, 8]])
+    assert gone.space(__import__("gymnasium").spaces.Box(-1.0, 1.0, (3,))).shape == (6,)
+    assert filtered_structure(layout, gone, 3) == {"b": slice(0, 2), "b@0.05": slice(2, 4), "b@0.5": slice(4, 6)}
+    both = FeatureFilter({"time_constant_s": 0.05, "drop": ["a"], "drop_raw": ["b"]}, dt=0.01, structure=layout)
+    assert both.width(3) == 2 and np.array_equal(both.apply(x, None, None)[0][0], [2.0, 3.0])
+    assert filtered_structure(layout, both, 3) == {"b@0.05": slice(0, 2)}
+    for bad in ({"drop": ["c"]}, {"drop": "a"}, {"drop": ["a", "b"]}):
+        with pytest.raises(ValueError, match="feature_filter.drop"):
+            FeatureFilter({"time_constant_s": 0.05, **bad}, dt=0.01, structure=layout)
     for bad, match in (({"time_constant_s": 0.0}, "time_constant_s"), ({"time_constant_s": float("nan")}, "time_constant_s"),
                        ({"time_constant_s": 0.05, "keep_raw": "yes"}, "keep_raw"), ({"tau": 0.05}, "feature_filter")):
         with pytest.raises(ValueError, match=match):
@@ -1251,3 +1272,28 @@ def test_protocol_scoring_without_measurements_keeps_distance_locks_and_return()
     assert lean.braking_distance_m == full.braking_distance_m and lean.over_limit_pct == full.over_limit_pct
     assert lean.lock_time_s == full.lock_time_s and lean.episode_return == full.episode_return
     assert np.isnan(lean.max_creep) and np.isnan(lean.adhesion_utilisation) and full.max_creep > 0
+
+
+def test_a_linear_policy_on_a_selected_input_reloads_with_the_training_stacks_inputs(tmp_path):
+    """``feature_filter.drop`` takes whole parts out of the policy input (raw and filtered) and ``net_arch:
+    {pi: []}`` makes the actor linear in what is left: the reloaded agent's input and actions replay the
+    training stack's step by step, and its policy is one affine map of the 18 inputs."""
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64",
+                         "--set", "n_envs=2", "--set", "features=creep", "--set", "creep_saturation=0.02",
+                         "--set", "feature_filter={time_constant_s: 0.05, drop: [wheel_speed, contact_force, deceleration]}",
+                         "--set", "policy_kwargs={net_arch: {pi: [], vf: [16]}}", "--set", "use_sde=true")
+    assert "trained ppo" in stdout
+    agent, venv, env, obs_t, obs = _replay_pair(out)
+    assert venv.observation_space.shape == (18,)
+    assert set(agent.split_structure) == {"train_speed", "torque", "creep_estimate", "train_speed@0.05",
+                                          "torque@0.05", "creep_estimate@0.05"}
+    assert agent.model.policy.action_net.in_features == 18 and len(agent.model.policy.mlp_extractor.policy_net) == 0
+    state = None
+    for k in range(40):
+        x, _ = agent.transform(obs, state, np.array([k == 0]))
+        assert np.allclose(x, obs_t[0], atol=1e-5), k
+        policy_action, _ = agent.model.predict(obs_t, deterministic=True)
+        action, state = agent.predict(obs, state, np.array([k == 0]))
+        assert np.allclose(action, policy_action[0], atol=1e-5), k
+        obs_t, *_ = venv.step(policy_action)
+        obs, *_ = env.step(action)
