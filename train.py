@@ -326,6 +326,10 @@ def main(argv: list[str] | None = None) -> int:
 
         cfg["policy"] = WheelSharedPolicy
         cfg["policy_kwargs"].update(wheel_layout(observation_structure(env)))
+    if cfg.get("policy") == "HeldNoisePolicy":
+        from agents.held_noise import HeldNoisePolicy
+
+        cfg["policy"] = HeldNoisePolicy
     variant = cfg.pop("variant", None)
     try:
         algo_cls = algo_class(args.algo, cfg.get("policy"), variant, cfg.get("bound_loss"))

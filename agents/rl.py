@@ -200,7 +200,8 @@ class RLAgent(Agent):
 
 
 def _lean_policy(model):
-    """For a plain SB3 ``ActorCriticPolicy`` (PPO's ``MlpPolicy``, unsquashed): a function giving the
+    """For a plain SB3 ``ActorCriticPolicy`` (PPO's ``MlpPolicy``, unsquashed; or ``HeldNoisePolicy``, whose
+    mean is the same): a function giving the
     deterministic action of a batch of rows, bit for bit SB3's ``predict(deterministic=True)`` (the same
     modules on the same float32 input, then the clip to the action space), without its per-call costs
     (``set_training_mode`` walking the modules, the checks, building the action distribution), which made
@@ -209,8 +210,10 @@ def _lean_policy(model):
     import torch
     from stable_baselines3.common.policies import ActorCriticPolicy
 
+    from .held_noise import HeldNoisePolicy
+
     policy = model.policy
-    if type(policy) is not ActorCriticPolicy or policy.squash_output:
+    if type(policy) not in (ActorCriticPolicy, HeldNoisePolicy) or policy.squash_output:
         return None
     policy.set_training_mode(False)
     low, high = model.action_space.low, model.action_space.high
