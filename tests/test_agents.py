@@ -1297,3 +1297,56 @@ def test_a_linear_policy_on_a_selected_input_reloads_with_the_training_stacks_in
         assert np.allclose(action, policy_action[0], atol=1e-5), k
         obs_t, *_ = venv.step(policy_action)
         obs, *_ = env.step(action)
+
+
+def test_held_noise_policy_draws_one_state_independent_offset_per_env_and_holds_it(tmp_path):
+    """HeldNoisePolicy: gSDE's held noise fed a constant latent, so the offset from the mean is the same in
+    every state until the next draw, one draw per env, with std exp(log_std) and Gaussian log-probabilities;
+    the mean (the deterministic action) is MlpPolicy's, it reloads, and needs use_sde."""
+    import torch
+    from stable_baselines3 import PPO
+    from torch.distributions import Normal
+
+    from agents.held_noise import HeldNoisePolicy
+    from agents.rl import _lean_policy
+
+    env = gym.make("HSBrakeFast-v0")
+    kwargs = {"net_arch": {"pi": [], "vf": [16]}, "log_std_init": -0.7}
+    model = PPO(HeldNoisePolicy, env, use_sde=True, policy_kwargs=kwargs, seed=0, device="cpu")
+    policy = model.policy
+    assert policy.log_std.shape == (1, 4)
+    rng = np.random.default_rng(0)
+    a, b = (torch.as_tensor(rng.normal(0.0, 1.0, (2, env.observation_space.shape[0])), dtype=torch.float32)
+            for _ in range(2))
+    with torch.no_grad():
+        policy.reset_noise(2)
+        da, db = policy.get_distribution(a), policy.get_distribution(b)
+        off_a = da.get_actions() - da.distribution.mean
+        off_b = db.get_actions() - db.distribution.mean
+        assert torch.allclose(off_a, off_b, atol=1e-6) and not torch.allclose(off_a[0], off_a[1])
+        policy.reset_noise(2)
+        assert not torch.allclose(policy.get_distribution(a).get_actions() - da.distribution.mean, off_a)
+        draws = []
+        for _ in range(2000):
+            policy.reset_noise(1)
+            d = policy.get_distribution(a[:1])
+            draws.append((d.get_actions() - d.distribution.mean).numpy()[0])
+        assert np.allclose(np.std(draws, axis=0), np.exp(-0.7), rtol=0.06)
+        x = da.get_actions()
+        ref = Normal(da.distribution.mean, torch.exp(policy.log_std)).log_prob(x).sum(-1)
+        assert torch.allclose(da.log_prob(x), ref, atol=1e-4)
+    model.save(tmp_path / "m.zip")
+    again = PPO.load(tmp_path / "m.zip", device="cpu")
+    assert type(again.policy) is HeldNoisePolicy and _lean_policy(again) is not None
+    rows = rng.normal(0.0, 1.0, (8, env.observation_space.shape[0])).astype(np.float32)
+    assert np.array_equal(_lean_policy(again)(rows), model.predict(rows, deterministic=True)[0])
+    with pytest.raises(ValueError, match="use_sde"):
+        PPO(HeldNoisePolicy, env, use_sde=False, seed=0, device="cpu")
+    # by name through train.py, reloaded as an agent
+    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
+                         "--set", "use_sde=true", "--set", "policy=HeldNoisePolicy",
+                         "--set", "policy_kwargs={net_arch: {pi: [], vf: [16]}, log_std_init: -0.7}")
+    from agents.rl import load
+
+    agent = load(out)
+    assert type(agent.model.policy) is HeldNoisePolicy and agent._lean is not None
