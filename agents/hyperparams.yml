@@ -48,8 +48,11 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # PPO from the reward alone on the four torques (no demonstrations, no controller), version 0.7
-    # (docs/agents.md): version 0.6 with the creep features' floor at 0.1 m/s (creep_floor_mps: a wheel that
+    # PPO from the reward alone on the four torques (no demonstrations, no controller), version 1.0
+    # (docs/agents.md, session 20): version 0.7 with a linear actor (net_arch pi: [], the four torque commands
+    # one affine map of the normalised input, which can hold a slip law that stops in 698 m at 70 m/s dry)
+    # and a 256 x 256 critic (64 x 64 before): the larger critic is what made the linear actor learn the
+    # dry rail (probes LIN, LZ). Version 0.7: version 0.6 with the creep features' floor at 0.1 m/s (creep_floor_mps: a wheel that
     # stops turning just before the train shows its creep growing, so no wheel locks as the train comes to
     # rest) and the global RNGs restored after each validation (protocol restore_rng, so the exploration
     # streams do not restart from the seed every 50 k steps). Version 0.6: gSDE exploration held for 10 steps
@@ -83,7 +86,7 @@ HSBrake-v0:
     max_grad_norm: 0.5
     use_sde: true
     sde_sample_freq: 10
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
+    policy_kwargs: {net_arch: {pi: [], vf: [256, 256]}, log_std_init: -2.0, activation_fn: tanh}
     initial_action: -0.3
     shaping: {deceleration_mps2: 2.5}
     protocol: {eval_freq: 50000, restore_rng: true}

@@ -42,8 +42,10 @@ hyperparameters:
     activation_fn: tanh
     log_std_init: -2.0
     net_arch:
-    - 64
-    - 64
+      pi: []
+      vf:
+      - 256
+      - 256
   protocol:
     eval_freq: 50000
     restore_rng: true
