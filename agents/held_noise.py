@@ -3,7 +3,7 @@
 SB3's gSDE draws a noise *matrix* every ``sde_sample_freq`` steps and adds ``latent(s) @ matrix`` to the
 action mean, ``latent(s)`` being the actor's last hidden layer (with a linear actor, the normalised input
 itself). Held for 10 steps, that is a random *feedback law* on top of the policy: on a torque policy whose
-law has a positive gain on the applied torque (the integral-like laws of docs/agents.md, session 20), a
+law has a positive gain on the applied torque (the integral-like laws of docs/agents.md, version 1.0), a
 perturbation of that gain by its noise makes the loop unstable within the holding time, so gSDE charges
 exactly those laws for locks.
 

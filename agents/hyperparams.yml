@@ -49,7 +49,7 @@ HSBrake-v0:
   learned: *learned
   ppo:
     # PPO from the reward alone on the four torques (no demonstrations, no controller), version 1.0
-    # (docs/agents.md, session 20): version 0.7 with a linear actor (net_arch pi: [], the four torque commands
+    # (docs/agents.md, version 1.0): version 0.7 with a linear actor (net_arch pi: [], the four torque commands
     # one affine map of the normalised input, which can hold a slip law that stops in 698 m at 70 m/s dry)
     # and a 256 x 256 critic (64 x 64 before): the larger critic is what made the linear actor learn the
     # dry rail (probes LIN, LZ). Version 0.7: version 0.6 with the creep features' floor at 0.1 m/s (creep_floor_mps: a wheel that

@@ -1169,9 +1169,9 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
 
 
 def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][ppo] of agents/hyperparams.yml (version 0.7), a few rollouts on the full MEM env: the run
+    """[HSBrake-v0][ppo] of agents/hyperparams.yml (version 1.0), a few rollouts on the full MEM env: the run
     records the recipe's floor and RNG restore, validates, tests the chosen checkpoint and reloads as a torque
-    agent whose features use the floor."""
+    agent whose features use the floor, with the recipe's linear actor and 256 x 256 critic."""
     out = tmp_path / "ppo"
     cmd = [sys.executable, "train.py", "--algo", "ppo", "--env", "HSBrake-v0", "--timesteps", "512", "--seed", "0",
            "--out", str(out), "--no-progress", "--set", "n_envs=4", "--set", "batch_size=64",
@@ -1190,6 +1190,9 @@ def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     obs, _ = env.reset(seed=0)
     action, _ = agent.bind(env).predict(obs, None, np.array([True]))
     assert action.shape == (4,) and np.all(np.isfinite(action)) and agent.creep_floor_mps == 0.1
+    policy = agent.model.policy
+    assert len(policy.mlp_extractor.policy_net) == 0 and agent._lean is not None
+    assert [m.out_features for m in policy.mlp_extractor.value_net if hasattr(m, "out_features")] == [256, 256]
 
 
 def test_bound_loss_pulls_the_action_mean_back_inside_the_bounds_and_reloads(tmp_path):
