@@ -193,25 +193,24 @@ class FeatureFilter:
         self.alphas = tuple(1.0 - math.exp(-float(dt) / tau) for tau in self.time_constants_s)
         self.alpha = self.alphas[0]
 
-    def raw_columns(self, n: int) -> np.ndarray:
-        """The raw columns, of ``n`` inputs, that the policy sees beside the filtered copy."""
-        if not self.keep_raw:
-            return np.arange(0)
+    @staticmethod
+    def _kept(n: int, removed: list[slice]) -> np.ndarray:
         keep = np.ones(n, dtype=bool)
-        for part in self._dropped:
+        for part in removed:
             keep[part] = False
         return np.flatnonzero(keep)
+
+    def raw_columns(self, n: int) -> np.ndarray:
+        """The raw columns, of ``n`` inputs, that the policy sees beside the filtered copy."""
+        return self._kept(n, self._dropped) if self.keep_raw else np.arange(0)
 
     def copy_columns(self, n: int) -> np.ndarray:
         """The columns, of ``n`` inputs, whose filtered copies the policy sees (all but ``drop``)."""
-        keep = np.ones(n, dtype=bool)
-        for part in self._gone:
-            keep[part] = False
-        return np.flatnonzero(keep)
+        return self._kept(n, self._gone)
 
     def width(self, n: int) -> int:
         """The width of the policy's input for ``n`` features."""
-        return len(self.raw_columns(n)) + len(self.alphas) * len(self.copy_columns(n))
+        return len(self._shown(n))
 
     def _shown(self, n: int) -> np.ndarray:
         """The columns of (raw inputs, copies side by side) that make up the policy's input."""
@@ -231,8 +230,6 @@ class FeatureFilter:
             if start is not None:
                 restart = np.asarray(start, dtype=bool)
                 new[restart] = target[restart]
-        if not self._gone:
-            return np.concatenate([x[:, self.raw_columns(x.shape[-1])], new], axis=-1), new
         return np.concatenate([x, new], axis=-1)[:, self._shown(x.shape[-1])], new
 
     def space(self, base: gym.spaces.Box) -> gym.spaces.Box:

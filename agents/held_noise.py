@@ -18,7 +18,6 @@ else to be rebuilt.
 from __future__ import annotations
 
 import torch
-from stable_baselines3.common.distributions import StateDependentNoiseDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 __all__ = ["HeldNoisePolicy"]
@@ -35,8 +34,6 @@ class HeldNoisePolicy(ActorCriticPolicy):
 
     def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)
-        if not isinstance(self.action_dist, StateDependentNoiseDistribution):   # pragma: no cover (checked above)
-            raise ValueError("HeldNoisePolicy needs gSDE's distribution")
         # the noise's log std over a latent of width 1 (one std per action), then the optimizer over it
         _, self.log_std = self.action_dist.proba_distribution_net(
             latent_dim=self.mlp_extractor.latent_dim_pi, latent_sde_dim=1, log_std_init=self.log_std_init)

@@ -157,19 +157,15 @@ def filtered_structure(structure: dict[str, slice], filt: FeatureFilter, n: int)
     """The named slices of the policy input that ``filt`` makes of ``n`` inputs laid out as ``structure``:
     each raw part the policy still sees under its own name, then each filtered copy as ``name@tau`` (e.g.
     ``creep_estimate@0.05``), in the filter's order."""
-    raw = filt.raw_columns(n)
-    position = {int(col): k for k, col in enumerate(raw)}
-    out: dict[str, slice] = {}
-    for name, part in structure.items():
-        if part.start in position:
-            out[name] = slice(position[part.start], position[part.start] + part.stop - part.start)
-    copies = filt.copy_columns(n)
-    inside = {int(col): k for k, col in enumerate(copies)}
+    def placed(columns: np.ndarray, offset: int, suffix: str = "") -> dict[str, slice]:
+        at = {int(col): k for k, col in enumerate(columns)}       # input column -> position among ``columns``
+        return {f"{name}{suffix}": slice(offset + at[part.start], offset + at[part.start] + part.stop - part.start)
+                for name, part in structure.items() if part.start in at}
+
+    raw, copies = filt.raw_columns(n), filt.copy_columns(n)
+    out = placed(raw, 0)
     for copy, tau in enumerate(filt.time_constants_s):
-        offset = len(raw) + copy * len(copies)
-        for name, part in structure.items():
-            if part.start in inside:
-                out[f"{name}@{tau:g}"] = slice(offset + inside[part.start], offset + inside[part.start] + part.stop - part.start)
+        out.update(placed(copies, len(raw) + copy * len(copies), f"@{tau:g}"))
     return out
 
 

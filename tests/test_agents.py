@@ -1244,6 +1244,7 @@ def test_lean_deterministic_predict_is_bit_for_bit_sb3s(policy_kwargs, use_sde):
     action exactly, clip included (means pushed past both bounds), for float32 and float64 rows; policies it
     does not cover (SAC's actor, a subclass such as WheelSharedPolicy, a squashed output) keep SB3's predict."""
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.policies import ActorCriticPolicy
 
     from agents.rl import _lean_policy
     from agents.wheel_policy import WheelSharedPolicy
@@ -1265,7 +1266,12 @@ def test_lean_deterministic_predict_is_bit_for_bit_sb3s(policy_kwargs, use_sde):
     assert _lean_policy(SAC("MlpPolicy", env, seed=0, device="cpu", buffer_size=100)) is None
     assert _lean_policy(PPO("MlpPolicy", env, use_sde=True, policy_kwargs={"squash_output": True}, seed=0,
                             device="cpu")) is None
-    assert not issubclass(type(model.policy), WheelSharedPolicy)
+
+    class Subclass(ActorCriticPolicy):                   # as WheelSharedPolicy is: its actor may differ
+        pass
+
+    assert issubclass(WheelSharedPolicy, ActorCriticPolicy)
+    assert _lean_policy(PPO(Subclass, env, seed=0, device="cpu")) is None
 
 
 def test_protocol_scoring_without_measurements_keeps_distance_locks_and_return():

@@ -4,11 +4,11 @@
 
 MODEL: a checkpoint of a run with a linear actor (``net_arch: {pi: []}``), e.g. probe LIN's
 ``runs/LIN/seed_0/eval/model_700224_steps.zip``; DELTAS: comma-separated shifts of the coefficient on each
-wheel's own applied torque in action units (``a_T = 2 T / Tmax - 1``; the law of docs/agents.md, session 20,
+wheel's own applied torque in action units (``a_T = 2 T / Tmax - 1``; the law of docs/agents.md, version 1.0,
 has 1 there); LOG_STD_SHIFT (default 0): added to the policy's learned log std (-20: no noise). For each
 shift it runs the *stochastic* policy (gSDE, its noise redrawn every 10 steps as in training) at 70 m/s on
 dry and wet rail (sinusoid, three episode and noise seeds each) and prints the mean braking distance, locked
-wheel-seconds and the env's return. docs/agents.md (session 20) records the figures.
+wheel-seconds and the env's return. docs/agents.md (version 1.0) records the figures.
 """
 import sys, numpy as np, torch, gymnasium as gym, brake_env
 from agents.rl import load
