@@ -204,11 +204,14 @@ def main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, ValueError) as err:
             raise SystemExit(f"python -m agents.aggregate: {name}: {err}") from None
     rows = aggregate(groups, args.reps)
-    print(format_table(rows))
+    table = format_table(rows)
+    print(table)
     data = curves(groups)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "aggregate.json").write_text(json.dumps(json_safe({"rows": rows, "curves": data}), indent=1))
-    written = [args.out / "aggregate.json"]
+    # the printed table as well, so that the committed text can never lag behind the json
+    (args.out / "aggregate.txt").write_text(table + "\n")
+    written = [args.out / "aggregate.json", args.out / "aggregate.txt"]
     if data:
         written.append(plot_curves(data, args.out / "learning_curves.png"))
     print(f"wrote {', '.join(str(w) for w in written)}")

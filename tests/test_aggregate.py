@@ -54,6 +54,8 @@ def test_aggregate_command_writes_table_json_and_curves(tmp_path):
     assert "IQM over limit %" in res.stdout and "x" in res.stdout
     data = json.loads((tmp_path / "out" / "aggregate.json").read_text())
     assert data["rows"][0]["runs"] == 3
+    table = (tmp_path / "out" / "aggregate.txt").read_text()
+    assert table.startswith("agent") and table.strip() in res.stdout
     assert (tmp_path / "out" / "learning_curves.png").stat().st_size > 2000
     bad = subprocess.run([sys.executable, "-m", "agents.aggregate", f"y={tmp_path}/nothing*"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
