@@ -94,25 +94,26 @@ HSBrake-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # SAC from the reward alone on the four torques, version 0.8 (docs/agents.md): the policy decides every
-    # 50 ms (decision_interval_s: the env's control interval in training; the shipped agent holds each decision
-    # for 5 steps of the standard env), so that one decision moves the applied torque through the 0.1 s
-    # actuator lag enough for the critic to see its effect; the entropy coefficient starts at 1e-5 instead of
-    # SB3's 1.0 (tanh squashing gives the highest entropy at the middle of the range, 12.5 kN m, which locked
-    # every wheel: that pull is what drove every earlier SAC run past the adhesion peak); the start is a
-    # state-independent 6.25 kN m (initial_action, below the wet rail's lock); termination on lock charging the
-    # rest of the stop; gSDE noise held 100 ms; the inputs and training distribution of ppo; 16 batched envs,
-    # 4 gradient steps per 16 decisions. Version 0.9: the rest of the stop a termination cuts short is charged
-    # at 2.5 m/s^2 (lock_termination_deceleration_mps2, the shaping's reference) instead of 1 m/s^2, which
-    # halves what a lock costs against braking on (still more than any clean continuation above 1.25 m/s^2
-    # gains): every seed then stops cleanly from 100 k steps, where two seeds in three of version 0.8 never
-    # braked hard enough to finish their validation stops
+    # SAC from the reward alone on the four torques, version 1.0 (docs/agents.md, session 21): version 0.9 with
+    # decisions every 100 ms (decision_interval_s; gamma 0.96 and the reward normalisation's 0.96 keep the
+    # 2.5 s horizon of 0.98 at 50 ms; gSDE noise redrawn every decision, i.e. still held 100 ms): at 50 ms the
+    # true value of raising the four commands by 2.5 kN m for one decision is +0.0006 in the critic's units
+    # and the critic's error on that slope is ten times larger, so the actor followed noise and stayed gentle;
+    # at 100 ms the slope is 2-3 times larger and the critic tracks its sign (docs/learning/probes/
+    # critic_action_slope.py). A linear actor and 128 x 128 ReLU critics (probe SZ's actor; the ReLU critics
+    # and fused Adam cost 10-20 % less than 64 x 64 tanh ones), the entropy target SB3's default -4
+    # (-12 before: the auto coefficient fell to 1e-11 and the exploration with it).
+    # Version 0.8/0.9: the entropy coefficient starts at 1e-5 instead of SB3's 1.0 (tanh squashing gives the
+    # highest entropy at the middle of the range, 12.5 kN m, which locked every wheel); the start is a
+    # state-independent 6.25 kN m (initial_action, below the wet rail's lock); termination on lock charging
+    # the rest of the stop at 2.5 m/s^2 (lock_termination_deceleration_mps2, the shaping's reference); the
+    # inputs and training distribution of ppo; 16 batched envs, 4 gradient steps per 16 decisions
     action: torque
     features: creep
     creep_saturation: 0.02
     creep_floor_mps: 0.1
     feature_filter: {time_constant_s: 0.05}
-    decision_interval_s: 0.05
+    decision_interval_s: 0.1
     env_kwargs:
       initial_speed_mps: [50.0, 100.0]
       rail: [dry, wet, change]
@@ -120,22 +121,22 @@ HSBrake-v0:
       lock_termination_deceleration_mps2: 2.5
     n_envs: 16
     vec_env: batched
-    normalize: {norm_obs: true, norm_reward: true, gamma: 0.98}
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.96}
     policy: MlpPolicy
     buffer_size: 1000000
     batch_size: 256
     learning_starts: 5000
     learning_rate: 3.0e-4
-    gamma: 0.98
+    gamma: 0.96
     tau: 0.005
     train_freq: 1
     gradient_steps: 4
     ent_coef: auto_1e-5
-    target_entropy: -12.0
+    target_entropy: -4.0
     use_sde: true
     use_sde_at_warmup: true
-    sde_sample_freq: 2
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0, activation_fn: tanh}
+    sde_sample_freq: 1
+    policy_kwargs: {net_arch: {pi: [], qf: [128, 128]}, log_std_init: -3.0, activation_fn: relu, optimizer_kwargs: {fused: true}}
     initial_action: -0.5
     shaping: {deceleration_mps2: 2.5}
     terminate_on_lock: 0.3

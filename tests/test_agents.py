@@ -1135,9 +1135,10 @@ def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_sq
 
 
 def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 0.9), a few hundred gradient steps on the full MEM env:
-    the run decides every 50 ms, validates and tests through the protocol on the standard 10 ms env, and reloads
-    as SAC held for five control steps."""
+    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 1.0), a few hundred gradient steps on the full MEM env:
+    the run decides every 100 ms, validates and tests through the protocol on the standard 10 ms env, and reloads
+    as SAC held for ten control steps, with the recipe's linear actor and two 128 x 128 ReLU critics."""
+    import torch
     from stable_baselines3 import SAC
 
     from agents.rl import HeldAgent, load
@@ -1150,7 +1151,8 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "test: 1 held-out episodes" in res.stdout
     hyper = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
-    assert hyper["decision_interval_s"] == 0.05 and hyper["ent_coef"] == "auto_1e-5"
+    assert hyper["decision_interval_s"] == 0.1 and hyper["ent_coef"] == "auto_1e-5" and hyper["gamma"] == 0.96
+    assert hyper["target_entropy"] == -4.0 and hyper["normalize"]["gamma"] == 0.96
     assert hyper["env_kwargs"]["lock_termination_deceleration_mps2"] == 2.5 and hyper["terminate_on_lock"] == 0.3
     from agents.training import make_training_env
 
@@ -1162,10 +1164,16 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     env = gym.make("HSBrake-v0")
     obs, _ = env.reset(seed=0)
     agent.bind(env)
-    assert isinstance(agent, HeldAgent) and agent.repeat == 5 and isinstance(agent.policy.model, SAC)
+    assert isinstance(agent, HeldAgent) and agent.repeat == 10 and isinstance(agent.policy.model, SAC)
     action, state = agent.predict(obs, None, np.array([True]))
     assert action.shape == (4,) and np.all(np.isfinite(action))
     assert agent.policy.model.ent_coef_optimizer is not None          # automatic, from its small start
+    policy = agent.policy.model.policy
+    assert len(policy.actor.latent_pi) == 0                           # linear actor: one affine map of the input
+    for q_net in policy.critic.q_networks:
+        assert [m.out_features for m in q_net if hasattr(m, "out_features")] == [128, 128, 1]
+        assert any(isinstance(m, torch.nn.ReLU) for m in q_net)
+    assert policy.critic.optimizer.defaults["fused"] is True
 
 
 def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path):

@@ -7,7 +7,7 @@ hyperparameters:
   checkpoint_freq: 50000
   creep_floor_mps: 0.1
   creep_saturation: 0.02
-  decision_interval_s: 0.05
+  decision_interval_s: 0.1
   ent_coef: auto_1e-5
   env_kwargs:
     initial_speed_mps:
@@ -26,7 +26,7 @@ hyperparameters:
   feature_filter:
     time_constant_s: 0.05
   features: creep
-  gamma: 0.98
+  gamma: 0.96
   gradient_steps: 4
   initial_action: -0.5
   learning_rate: 0.0003
@@ -34,23 +34,27 @@ hyperparameters:
   n_envs: 16
   n_eval_episodes: 1
   normalize:
-    gamma: 0.98
+    gamma: 0.96
     norm_obs: true
     norm_reward: true
   policy: MlpPolicy
   policy_kwargs:
-    activation_fn: tanh
+    activation_fn: relu
     log_std_init: -3.0
     net_arch:
-    - 64
-    - 64
+      pi: []
+      qf:
+      - 128
+      - 128
+    optimizer_kwargs:
+      fused: true
   protocol:
     eval_freq: 50000
     restore_rng: true
-  sde_sample_freq: 2
+  sde_sample_freq: 1
   shaping:
     deceleration_mps2: 2.5
-  target_entropy: -12.0
+  target_entropy: -4.0
   tau: 0.005
   terminate_on_lock: 0.3
   train_freq: 1
@@ -58,4 +62,4 @@ hyperparameters:
   use_sde_at_warmup: true
   vec_env: batched
 seed: 0
-timesteps: 400000
+timesteps: 300000
