@@ -94,7 +94,7 @@ HSBrake-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # SAC from the reward alone on the four torques, version 1.0 (docs/agents.md, session 21): version 0.9 with
+    # SAC from the reward alone on the four torques, version 1.1 (docs/agents.md, version 1.1): version 0.9 with
     # decisions every 100 ms (decision_interval_s; gamma 0.96 and the reward normalisation's 0.96 keep the
     # 2.5 s horizon of 0.98 at 50 ms; gSDE noise redrawn every decision, i.e. still held 100 ms): at 50 ms the
     # true value of raising the four commands by 2.5 kN m for one decision is +0.0006 in the critic's units

@@ -202,11 +202,10 @@ class RLAgent(Agent):
 def _lean_policy(model):
     """For a plain SB3 ``ActorCriticPolicy`` (PPO's ``MlpPolicy``, unsquashed; or ``HeldNoisePolicy``, whose
     mean is the same): a function giving the deterministic action of a batch of rows, bit for bit SB3's
-    ``predict(deterministic=True)`` (the same
-    modules on the same float32 input, then the clip to the action space), without its per-call costs
-    (``set_training_mode`` walking the modules, the checks, building the action distribution), which made
-    up two thirds of an evaluation step's policy time. Any other policy (SAC's actor, ``WheelSharedPolicy``,
-    squashed outputs): None, and SB3's own predict is used."""
+    ``predict(deterministic=True)`` (the same modules on the same float32 input, then the clip to the action
+    space), without its per-call costs (``set_training_mode`` walking the modules, the checks, building the
+    action distribution), which made up two thirds of an evaluation step's policy time. Any other policy
+    (SAC's actor, ``WheelSharedPolicy``, squashed outputs): None, and SB3's own predict is used."""
     import torch
     from stable_baselines3.common.policies import ActorCriticPolicy
 

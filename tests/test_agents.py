@@ -1135,7 +1135,7 @@ def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_sq
 
 
 def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 1.0), a few hundred gradient steps on the full MEM env:
+    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 1.1), a few hundred gradient steps on the full MEM env:
     the run decides every 100 ms, validates and tests through the protocol on the standard 10 ms env, and reloads
     as SAC held for ten control steps, with the recipe's linear actor and two 128 x 128 ReLU critics."""
     import torch
@@ -1170,6 +1170,7 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert agent.policy.model.ent_coef_optimizer is not None          # automatic, from its small start
     policy = agent.policy.model.policy
     assert len(policy.actor.latent_pi) == 0                           # linear actor: one affine map of the input
+    assert len(policy.critic.q_networks) == 2
     for q_net in policy.critic.q_networks:
         assert [m.out_features for m in q_net if hasattr(m, "out_features")] == [128, 128, 1]
         assert any(isinstance(m, torch.nn.ReLU) for m in q_net)

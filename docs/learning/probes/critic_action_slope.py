@@ -52,14 +52,6 @@ vn = path.with_name(path.name.replace("model_", "model_vecnormalize_").replace("
 with open(vn, "rb") as f:
     scale = float(np.sqrt(pickle.load(f).ret_rms.var + 1e-8))   # VecNormalize divides rewards by this
 repeat = agent.repeat
-rows = []
-orig = inner.transform
-
-
-def capture(o, s, e):
-    out = orig(o, s, e)
-    rows.append(np.asarray(out[0]).reshape(-1, out[0].shape[-1])[0].copy())
-    return out
 
 
 def rollout(env, obs, state, shift, decisions):
@@ -80,7 +72,6 @@ def rollout(env, obs, state, shift, decisions):
     return ret
 
 
-inner.transform = capture
 obs, info = env.reset(seed=0)
 agent.on_reset(env, info)
 state, start, step, info = None, True, 0, {"time_s": [0.0], "speed_mps": [v0]}
@@ -90,12 +81,11 @@ true_all, critic_all = [], []
 while True:
     if step % every == 0 and step > 0 and step % repeat == 0:
         snap_env, snap_obs, snap_state = copy.deepcopy(env), obs.copy(), copy.deepcopy(state)
-        n = len(rows)
         a0, _ = agent.predict(snap_obs, copy.deepcopy(snap_state), np.array([False]), True)
-        x = torch.as_tensor(rows[n][None])
-        rows[n:] = []
+        # the policy's input at this decision: the held agent's inner (feature filter) state is its third part
+        x = torch.as_tensor(inner.transform(snap_obs[None], copy.deepcopy(snap_state[2]), np.array([False]))[0])
         base = rollout(copy.deepcopy(snap_env), snap_obs, copy.deepcopy(snap_state), 0.0, 100)
-        up = rollout(copy.deepcopy(snap_env), snap_obs, copy.deepcopy(snap_state), delta, 100)
+        up = rollout(snap_env, snap_obs, snap_state, delta, 100)
         with torch.no_grad():
             a = torch.as_tensor(a0[None])
             q0 = torch.min(*model.critic(x, a)).item()
