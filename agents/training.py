@@ -149,15 +149,35 @@ def check_decision_interval(cfg: dict[str, Any]) -> float | None:
     return float(value)
 
 
+SHAPING_OBJECTIVES = ("distance", "time")
+
+
 def training_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """The env keywords of the training distribution: ``env_kwargs`` plus the training-only reward
     options of the config, which are the env's own documented terms (HSBrakeEnv, Rewards):
-    ``shaping: {deceleration_mps2: a}`` -> discount-free potential shaping, ``terminate_on_lock: p``
-    -> termination with penalty p when a wheel locks above the cut-off."""
+    ``shaping: {deceleration_mps2: a}`` -> discount-free potential shaping, with ``objective: time`` the
+    stop's braking time in place of its distance (``distance_weight 0, time_weight 1`` and the speed
+    potential: a step's reward ``dt (a / a_ref - 1)`` at every speed instead of ``v dt (a / a_ref - 1) / 1 km``;
+    default ``objective: distance``), ``terminate_on_lock: p`` -> termination with penalty p when a wheel
+    locks above the cut-off."""
     kwargs = dict(cfg.get("env_kwargs", {}))
     shaping = cfg.get("shaping")
     if shaping:
+        unknown = set(shaping) - {"deceleration_mps2", "objective"}
+        if unknown:
+            raise ValueError(f"shaping: unknown keys {sorted(unknown)}: allowed are deceleration_mps2, objective")
         kwargs["shaping_deceleration_mps2"] = float(shaping["deceleration_mps2"])
+        objective = shaping.get("objective", "distance")
+        if objective not in SHAPING_OBJECTIVES:
+            raise ValueError(f"shaping.objective = {objective!r}: must be one of {SHAPING_OBJECTIVES}")
+        if objective == "time":
+            clash = sorted({"distance_weight", "time_weight", "shaping_potential"} & set(kwargs))
+            if clash:
+                raise ValueError(f"shaping.objective = 'time' sets {clash[0]} itself: remove it from env_kwargs")
+            if cfg.get("wheel_agents", False):
+                raise ValueError("shaping.objective = 'time' is not for wheel_agents: their per-wheel credit "
+                                 "splits the distance objective's shaping")
+            kwargs.update(distance_weight=0.0, time_weight=1.0, shaping_potential="speed")
     if cfg.get("terminate_on_lock") is not None:
         kwargs["terminate_on_lock"] = True
         kwargs["lock_termination_penalty"] = float(cfg["terminate_on_lock"])

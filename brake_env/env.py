@@ -11,8 +11,10 @@ from gymnasium import spaces
 
 from .options import build_scenario
 from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_adhesion
-from .layout import S_A, S_S, S_STOP_S, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
+from .layout import S_A, S_S, S_STOP_S, S_STOP_T, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
+
+SHAPING_POTENTIALS = ("energy", "speed")
 
 __all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_infos"]
 
@@ -92,6 +94,8 @@ class HSBrakeEnv(gym.Env):
 
     - ``distance = -distance_weight * (distance travelled in the step) / distance_scale_m``
       (default 1 per 1000 m), so the return of a clean stop is minus its braking distance in km;
+    - ``time = -time_weight * (braking time in the step)`` (default 0, per second): a stop ranked by its
+      braking time instead, a training option whose per-step signal does not shrink with the speed;
     - ``lock = -lock_weight * (wheel-seconds locked in the step)`` (default 1 per wheel-second);
     - ``creep = -creep_weight * (integral of max(|creep| - creep_allowance, 0) dt, summed over wheels)``
       (default weight 1, allowance 0.1: creep beyond 10 % counts as sliding);
@@ -102,11 +106,15 @@ class HSBrakeEnv(gym.Env):
       it ranks stops exactly as the distance does; per step it pays ``v dt (a / a_ref - 1) / distance_scale_m``,
       i.e. it rewards decelerating harder than ``a_ref`` at once. (The discounted form ``gamma Phi(s') - Phi(s)``
       would add ``(1 - gamma) v^2 / (2 a_ref)`` per step: a reward for staying fast.)
-    - ``lock_termination = -(lock_termination_penalty + v^2 / (2 lock_termination_deceleration_mps2) /
+      With ``shaping_potential="speed"`` the potential is ``Phi = -time_weight * v / a_ref`` (the time to go
+      at ``a_ref``), the time objective's counterpart: it pays ``time_weight dt (a / a_ref) `` per step, so
+      with ``distance_weight=0, time_weight=1`` the step's reward is ``dt (a / a_ref - 1)``, the same at
+      every speed, and a clean stop scores ``v0 / a_ref - T``.
+    - ``lock_termination = -(lock_termination_penalty + distance_weight v^2 / (2 lock_termination_deceleration_mps2) /
       distance_scale_m)`` on the step at which a wheel locks above the lock cut-off speed, with
       ``terminate_on_lock=True`` (off by default); the episode then terminates. The second part charges
       the stop the termination cuts short at a sliding deceleration (default 1 m/s^2, below what any
-      clean continuation achieves), so ending an episode by a lock never pays: with a bare penalty of
+      clean continuation achieves; with ``time_weight`` it also charges ``time_weight * v / a`` for its time), so ending an episode by a lock never pays: with a bare penalty of
       0.3-1 km, locking at 85 m/s on wet rail was cheaper than braking the remaining 2 km.
 
     With the defaults, a stop in which no wheel locks or exceeds the creep allowance scores exactly
@@ -157,7 +165,8 @@ class HSBrakeEnv(gym.Env):
       the paper's instant torque), ``actuator_rate_limit_nm_per_s`` (0: none);
     - ``sensor_noise`` (0), ``observe_train_speed`` (True);
     - ``distance_weight``, ``distance_scale_m``, ``lock_weight``, ``creep_weight``, ``creep_allowance``,
-      ``torque_rate_weight``, ``shaping_deceleration_mps2`` (0: off), ``terminate_on_lock``,
+      ``torque_rate_weight``, ``time_weight`` (0), ``shaping_deceleration_mps2`` (0: off),
+      ``shaping_potential`` ("energy" or "speed"), ``terminate_on_lock``,
       ``lock_termination_penalty`` (1.0): the reward and the training options of Rewards;
     - ``max_episode_s``: the time limit (Episode End);
     - ``slide_start_probability`` (0), ``slide_start_creep`` ((0.05, 0.5)): exploring starts (Starting State);
@@ -167,7 +176,9 @@ class HSBrakeEnv(gym.Env):
     ## Version History
 
     - v0: initial release; discount-free shaping and termination on lock as documented options
-      (default off, so the default reward is unchanged).
+      (default off, so the default reward is unchanged); later, a ``time`` term and the speed potential
+      (``time_weight``, ``shaping_potential``, default 0 and "energy"), which add a zero term to
+      ``info["reward_terms"]`` and leave every default reward unchanged bit for bit.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -193,7 +204,9 @@ class HSBrakeEnv(gym.Env):
         creep_weight: float = 1.0,
         creep_allowance: float = 0.1,
         torque_rate_weight: float = 0.0,
+        time_weight: float = 0.0,
         shaping_deceleration_mps2: float = 0.0,
+        shaping_potential: str = "energy",
         terminate_on_lock: bool = False,
         lock_termination_penalty: float = 1.0,
         lock_termination_deceleration_mps2: float = 1.0,
@@ -228,11 +241,16 @@ class HSBrakeEnv(gym.Env):
                 raise ValueError(f"{name} = {value!r} is outside the allowed range [{low}, inf)")
         for name, value in (("sensor_noise", sensor_noise), ("distance_weight", distance_weight),
                             ("lock_weight", lock_weight), ("creep_weight", creep_weight),
-                            ("torque_rate_weight", torque_rate_weight),
+                            ("torque_rate_weight", torque_rate_weight), ("time_weight", time_weight),
                             ("shaping_deceleration_mps2", shaping_deceleration_mps2),
                             ("lock_termination_penalty", lock_termination_penalty)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} = {value!r} is outside the allowed range [0, inf)")
+        if shaping_potential not in SHAPING_POTENTIALS:
+            raise ValueError(f"shaping_potential = {shaping_potential!r}: must be one of {SHAPING_POTENTIALS}")
+        if shaping_potential == "speed" and shaping_deceleration_mps2 > 0.0 and time_weight == 0.0:
+            raise ValueError("shaping_potential = 'speed' scales with time_weight = 0.0, which switches the shaping "
+                             "off: set time_weight > 0 (e.g. 1 with distance_weight 0) or shaping_potential 'energy'")
         if not (math.isfinite(lock_termination_deceleration_mps2) and lock_termination_deceleration_mps2 > 0.0):
             raise ValueError(f"lock_termination_deceleration_mps2 = {lock_termination_deceleration_mps2!r} is outside "
                              "the allowed range (0, inf) m/s^2")
@@ -266,8 +284,10 @@ class HSBrakeEnv(gym.Env):
             raise ValueError(f"simulator_options has {owned}: these are arguments of the env itself; pass them "
                              f"as gymnasium.make(..., {owned[0]}=...)")
         self.weights = {"distance": float(distance_weight), "lock": float(lock_weight),
-                        "creep": float(creep_weight), "torque_rate": float(torque_rate_weight)}
+                        "creep": float(creep_weight), "torque_rate": float(torque_rate_weight),
+                        "time": float(time_weight)}
         self.shaping_deceleration_mps2 = float(shaping_deceleration_mps2)
+        self.shaping_potential = shaping_potential
         self.terminate_on_lock = bool(terminate_on_lock)
         self.lock_termination_penalty = float(lock_termination_penalty)
         self.lock_termination_deceleration_mps2 = float(lock_termination_deceleration_mps2)
@@ -544,15 +564,20 @@ class HSBrakeEnv(gym.Env):
     # stacked state of all its envs, which share this env's configuration.
     @staticmethod
     def _measure(wh: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(travel, wheel-seconds locked, excess creep) of each train (B,), before a step."""
-        return sc[:, S_S].copy(), wh[:, W_LOCKED_TIME].sum(axis=1), wh[:, W_CREEP_EXCESS].sum(axis=1)
+        """(travel, wheel-seconds locked, excess creep, time) of each train (B,), before a step."""
+        return (sc[:, S_S].copy(), wh[:, W_LOCKED_TIME].sum(axis=1), wh[:, W_CREEP_EXCESS].sum(axis=1),
+                sc[:, S_T].copy())
 
     def _potentials(self, sc: np.ndarray, stopped: np.ndarray) -> np.ndarray:
-        """Phi of the shaping term (see Rewards): minus the distance to go at a_ref, 0 once stopped."""
+        """Phi of the shaping term (see Rewards): minus the distance (energy potential) or the weighted time
+        (speed potential) to go at a_ref, 0 once stopped."""
         if self.shaping_deceleration_mps2 == 0.0:
             return np.zeros(sc.shape[0])
         v = np.maximum(sc[:, S_V], 0.0)
-        phi = -v * v / (2.0 * self.shaping_deceleration_mps2) / self.distance_scale_m
+        if self.shaping_potential == "speed":
+            phi = -self.weights["time"] * v / self.shaping_deceleration_mps2
+        else:
+            phi = -v * v / (2.0 * self.shaping_deceleration_mps2) / self.distance_scale_m
         phi[stopped] = 0.0
         return phi
 
@@ -565,7 +590,7 @@ class HSBrakeEnv(gym.Env):
         observations (B, n_obs), rewards (B,), terminations (B,), truncations (B,, the episode time
         limit), infos as arrays (B, ...), and per env the extra info of an ended episode (``braking``,
         ``terminated_on_lock``) or None."""
-        travel0, locked0, excess0 = before
+        travel0, locked0, excess0, time0 = before
         stopped = np.array([e._sim.stopped for e in envs])
         w = self.weights
         travel = np.where(stopped, sc[:, S_STOP_S], sc[:, S_S])   # at the stop, the braking distance
@@ -574,6 +599,7 @@ class HSBrakeEnv(gym.Env):
             "lock": -w["lock"] * (wh[:, W_LOCKED_TIME].sum(axis=1) - locked0),
             "creep": -w["creep"] * (wh[:, W_CREEP_EXCESS].sum(axis=1) - excess0),
             "torque_rate": np.zeros(len(envs)),
+            "time": -w["time"] * (np.where(stopped, sc[:, S_STOP_T], sc[:, S_T]) - time0),
             "shaping": np.zeros(len(envs)),
             "lock_termination": np.zeros(len(envs)),
         }
@@ -593,7 +619,8 @@ class HSBrakeEnv(gym.Env):
             # the stop the termination cuts short is charged at a sliding deceleration, so that ending
             # an episode by locking a wheel never pays against braking on to the stop
             v = np.maximum(sc[:, S_V], 0.0)
-            rest = v * v / (2.0 * self.lock_termination_deceleration_mps2) / self.distance_scale_m
+            a_slide = self.lock_termination_deceleration_mps2
+            rest = w["distance"] * v * v / (2.0 * a_slide) / self.distance_scale_m + w["time"] * v / a_slide
             terms["lock_termination"][locked_early] = -(self.lock_termination_penalty + rest[locked_early])
             terminated |= locked_early
         reward = np.zeros(len(envs))

@@ -351,6 +351,51 @@ def test_shaping_is_discount_free_telescopes_and_terminate_on_lock():
         lock.step(lock.action_space.sample())
 
 
+def test_time_objective_scores_the_braking_time_at_every_speed_and_charges_a_lock_in_seconds():
+    """distance_weight 0, time_weight 1 and the speed potential: each step pays dt (a / a_ref - 1) whatever
+    the speed, a clean stop sums to v0 / a_ref - T (the braking time), and termination on lock charges the rest
+    of the stop's time at the sliding deceleration."""
+    kw = dict(initial_speed_mps=40.0, distance_weight=0.0, time_weight=1.0, shaping_potential="speed",
+              shaping_deceleration_mps2=2.5)
+    env = gym.make("HSBrakeFast-v0", **kw)
+    env.reset(seed=0)
+    action = env.unwrapped.torque_to_action(8e3)
+    total, v_prev, steps = 0.0, 40.0, 0
+    while True:
+        _, r, term, trunc, info = env.step(action)
+        total += r
+        steps += 1
+        assert info["reward_terms"]["distance"] == 0.0
+        if not term:   # a whole step: the shaping is the speed drop over a_ref, the time term -dt
+            assert info["reward_terms"]["time"] == pytest.approx(-env.unwrapped.control_interval_s, rel=1e-9)
+            assert info["reward_terms"]["shaping"] == pytest.approx((v_prev - info["speed_mps"]) / 2.5, rel=1e-9)
+        v_prev = info["speed_mps"]
+        if term or trunc:
+            break
+    assert term and steps > 100
+    assert total == pytest.approx(40.0 / 2.5 - info["braking"]["braking_time_s"], rel=1e-9)
+    # the default reward has the time term, always zero
+    plain = gym.make("HSBrakeFast-v0", initial_speed_mps=40.0)
+    plain.reset(seed=0)
+    assert plain.step(action)[4]["reward_terms"]["time"] == 0.0
+    lock = gym.make("HSBrakeFast-v0", terminate_on_lock=True, lock_termination_penalty=1.0,
+                    distance_weight=0.0, time_weight=1.0)
+    lock.reset(seed=0)
+    for _ in range(1000):
+        _, r, term, _, info = lock.step(lock.unwrapped.torque_to_action(25e3))
+        if term:
+            break
+    assert info.get("terminated_on_lock")
+    v = lock.unwrapped.simulator.speed_mps
+    assert info["reward_terms"]["lock_termination"] == pytest.approx(-(1.0 + v / 1.0), rel=1e-12)
+    with pytest.raises(ValueError, match="shaping_potential"):
+        gym.make("HSBrakeFast-v0", shaping_potential="energy2")
+    with pytest.raises(ValueError, match="time_weight = 0.0"):
+        gym.make("HSBrakeFast-v0", shaping_potential="speed", shaping_deceleration_mps2=2.5)
+    with pytest.raises(ValueError, match="time_weight"):
+        gym.make("HSBrakeFast-v0", time_weight=-1.0)
+
+
 def test_training_config_maps_to_the_env_reward_options():
     from agents.training import training_env_kwargs
 
@@ -358,6 +403,16 @@ def test_training_config_maps_to_the_env_reward_options():
                               "terminate_on_lock": 0.3})
     assert kw == {"rail": ["dry"], "shaping_deceleration_mps2": 2.5, "terminate_on_lock": True,
                   "lock_termination_penalty": 0.3}
+    kw = training_env_kwargs({"shaping": {"deceleration_mps2": 2.5, "objective": "time"}})
+    assert kw == {"shaping_deceleration_mps2": 2.5, "distance_weight": 0.0, "time_weight": 1.0,
+                  "shaping_potential": "speed"}
+    with pytest.raises(ValueError, match="shaping.objective = 'fast'"):
+        training_env_kwargs({"shaping": {"deceleration_mps2": 2.5, "objective": "fast"}})
+    with pytest.raises(ValueError, match="distance_weight"):
+        training_env_kwargs({"env_kwargs": {"distance_weight": 2.0},
+                             "shaping": {"deceleration_mps2": 2.5, "objective": "time"}})
+    with pytest.raises(ValueError, match="unknown keys"):
+        training_env_kwargs({"shaping": {"deceleration": 2.5}})
 
 
 def test_behaviour_cloning_warm_start_end_to_end(tmp_path):

@@ -105,7 +105,7 @@ def test_reward_is_the_sum_of_its_terms_and_observations_stay_in_the_space():
     assert all(space.contains(o) for o in obs)
     for r, info in zip(rewards, infos[1:]):
         assert r == sum(info["reward_terms"].values())
-    assert set(infos[1]["reward_terms"]) == {"distance", "lock", "creep", "torque_rate", "shaping", "lock_termination"}
+    assert set(infos[1]["reward_terms"]) == {"distance", "lock", "creep", "torque_rate", "time", "shaping", "lock_termination"}
     assert "braking" in infos[-1] and infos[-1]["braking"]["stopped"]
     # the distance term sums to minus the braking distance / 1000 m
     total = sum(i["reward_terms"]["distance"] for i in infos[1:])

@@ -28,6 +28,7 @@ import yaml
 
 import brake_env  # noqa: F401  (registers the ids)
 from agents.rl import load
+from agents.training import training_env_kwargs
 
 torch.set_num_threads(1)
 path = Path(sys.argv[1])
@@ -36,13 +37,12 @@ rail = sys.argv[3] if len(sys.argv) > 3 else "dry"
 delta = float(sys.argv[4]) if len(sys.argv) > 4 else 0.2
 cfg = yaml.safe_load((path.parent.parent / "config.yml").read_text())["hyperparameters"]
 gamma = float(cfg["gamma"])
+# the training reward (shaping with its objective, termination on lock and its charge) on this one scenario
+train_kwargs = training_env_kwargs(cfg)
+reward_keys = ("shaping_deceleration_mps2", "distance_weight", "time_weight", "shaping_potential",
+               "terminate_on_lock", "lock_termination_penalty", "lock_termination_deceleration_mps2")
 env_kwargs = dict(initial_speed_mps=v0, rail=rail, irregularity="sinusoid",
-                  shaping_deceleration_mps2=float(cfg["shaping"]["deceleration_mps2"]))
-if cfg.get("terminate_on_lock") is not None:
-    env_kwargs.update(terminate_on_lock=True, lock_termination_penalty=float(cfg["terminate_on_lock"]))
-    d = cfg.get("env_kwargs", {}).get("lock_termination_deceleration_mps2")
-    if d is not None:
-        env_kwargs["lock_termination_deceleration_mps2"] = float(d)
+                  **{k: train_kwargs[k] for k in reward_keys if k in train_kwargs})
 env = gym.make("HSBrake-v0", **env_kwargs).unwrapped
 agent = load(path)
 agent.bind(env)
