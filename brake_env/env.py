@@ -107,15 +107,16 @@ class HSBrakeEnv(gym.Env):
       i.e. it rewards decelerating harder than ``a_ref`` at once. (The discounted form ``gamma Phi(s') - Phi(s)``
       would add ``(1 - gamma) v^2 / (2 a_ref)`` per step: a reward for staying fast.)
       With ``shaping_potential="speed"`` the potential is ``Phi = -time_weight * v / a_ref`` (the time to go
-      at ``a_ref``), the time objective's counterpart: it pays ``time_weight dt (a / a_ref) `` per step, so
+      at ``a_ref``), the time objective's counterpart: it pays ``time_weight dt a / a_ref`` per step, so
       with ``distance_weight=0, time_weight=1`` the step's reward is ``dt (a / a_ref - 1)``, the same at
       every speed, and a clean stop scores ``v0 / a_ref - T``.
     - ``lock_termination = -(lock_termination_penalty + distance_weight v^2 / (2 lock_termination_deceleration_mps2) /
       distance_scale_m)`` on the step at which a wheel locks above the lock cut-off speed, with
       ``terminate_on_lock=True`` (off by default); the episode then terminates. The second part charges
       the stop the termination cuts short at a sliding deceleration (default 1 m/s^2, below what any
-      clean continuation achieves; with ``time_weight`` it also charges ``time_weight * v / a`` for its time), so ending an episode by a lock never pays: with a bare penalty of
-      0.3-1 km, locking at 85 m/s on wet rail was cheaper than braking the remaining 2 km.
+      clean continuation achieves; with ``time_weight`` it also charges ``time_weight * v / a`` for its
+      time), so ending an episode by a lock never pays: with a bare penalty of 0.3-1 km, locking at 85 m/s
+      on wet rail was cheaper than braking the remaining 2 km.
 
     With the defaults, a stop in which no wheel locks or exceeds the creep allowance scores exactly
     ``-distance / distance_scale_m``: of two such stops the shorter always scores higher, and any
@@ -563,7 +564,7 @@ class HSBrakeEnv(gym.Env):
     # a lone env is a batch of one, and the vector env (brake_env.vector) runs the same code on the
     # stacked state of all its envs, which share this env's configuration.
     @staticmethod
-    def _measure(wh: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _measure(wh: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(travel, wheel-seconds locked, excess creep, time) of each train (B,), before a step."""
         return (sc[:, S_S].copy(), wh[:, W_LOCKED_TIME].sum(axis=1), wh[:, W_CREEP_EXCESS].sum(axis=1),
                 sc[:, S_T].copy())
