@@ -94,7 +94,11 @@ HSBrake-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # SAC from the reward alone on the four torques, version 1.1 (docs/agents.md, version 1.1): version 0.9 with
+    # SAC from the reward alone on the four torques, version 1.2 (docs/agents.md, version 1.2): version 1.1 trained
+    # on the braking time (shaping.objective time: the env's time_weight 1, distance_weight 0 and the speed
+    # potential, so a step pays dt (a / a_ref - 1) at every speed, where the distance objective's
+    # v dt (a / a_ref - 1) / 1 km faded towards the stop and left every 1.1 seed worst at 50 m/s), with 8 gradient
+    # steps per 16 decisions (4 before), 200 k decisions. Version 1.1: version 0.9 with
     # decisions every 100 ms (decision_interval_s; gamma 0.96 and the reward normalisation's 0.96 keep the
     # 2.5 s horizon of 0.98 at 50 ms; gSDE noise redrawn every decision, i.e. still held 100 ms): at 50 ms the
     # true value of raising the four commands by 2.5 kN m for one decision is +0.0006 in the critic's units
@@ -130,7 +134,7 @@ HSBrake-v0:
     gamma: 0.96
     tau: 0.005
     train_freq: 1
-    gradient_steps: 4
+    gradient_steps: 8
     ent_coef: auto_1e-5
     target_entropy: -4.0
     use_sde: true
@@ -138,7 +142,7 @@ HSBrake-v0:
     sde_sample_freq: 1
     policy_kwargs: {net_arch: {pi: [], qf: [128, 128]}, log_std_init: -3.0, activation_fn: relu, optimizer_kwargs: {fused: true}}
     initial_action: -0.5
-    shaping: {deceleration_mps2: 2.5}
+    shaping: {deceleration_mps2: 2.5, objective: time}
     terminate_on_lock: 0.3
     protocol: {eval_freq: 50000, restore_rng: true}
     eval_freq: 1000000000

@@ -532,6 +532,18 @@ def test_the_shipped_reward_only_agents_are_the_validation_choice_and_speak_torq
     assert env.action_space.contains(action) and agent.name == name
 
 
+@pytest.mark.parametrize("name", ["ppo", "sac", "learned"])
+def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
+    """The committed run folders are the recipe of agents/hyperparams.yml, key for key (the README's training
+    command retrains them), and the seeds of one agent share one budget."""
+    from agents.registry import SHIPPED_RUNS
+
+    recipe = yaml.safe_load((ROOT / "agents" / "hyperparams.yml").read_text())["HSBrake-v0"][name]
+    configs = [yaml.safe_load((run / "config.yml").read_text()) for run in sorted(SHIPPED_RUNS[name].glob("seed_*"))]
+    assert configs and all(cfg["hyperparameters"] == recipe for cfg in configs)
+    assert len({cfg["timesteps"] for cfg in configs}) == 1 and len({cfg["seed"] for cfg in configs}) == len(configs)
+
+
 def test_train_ray_connection_failure_is_one_line(monkeypatch):
     ray = pytest.importorskip("ray")
     sys.path.insert(0, str(ROOT))
@@ -1190,9 +1202,10 @@ def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_sq
 
 
 def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 1.1), a few hundred gradient steps on the full MEM env:
-    the run decides every 100 ms, validates and tests through the protocol on the standard 10 ms env, and reloads
-    as SAC held for ten control steps, with the recipe's linear actor and two 128 x 128 ReLU critics."""
+    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 1.2), a few hundred gradient steps on the full MEM env:
+    the run decides every 100 ms, trains on the braking time (the env's time weight and speed potential, no
+    distance weight), validates and tests through the protocol on the standard 10 ms env, and reloads as SAC
+    held for ten control steps, with the recipe's linear actor and two 128 x 128 ReLU critics."""
     import torch
     from stable_baselines3 import SAC
 
@@ -1209,10 +1222,13 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert hyper["decision_interval_s"] == 0.1 and hyper["ent_coef"] == "auto_1e-5" and hyper["gamma"] == 0.96
     assert hyper["target_entropy"] == -4.0 and hyper["normalize"]["gamma"] == 0.96
     assert hyper["env_kwargs"]["lock_termination_deceleration_mps2"] == 2.5 and hyper["terminate_on_lock"] == 0.3
+    assert hyper["shaping"] == {"deceleration_mps2": 2.5, "objective": "time"} and hyper["gradient_steps"] == 8
     from agents.training import make_training_env
 
     venv = make_training_env("HSBrake-v0", hyper, 0, training=True, n_envs=1)
     assert venv.get_attr("lock_termination_deceleration_mps2") == [2.5] and venv.get_attr("terminate_on_lock") == [True]
+    weights = venv.get_attr("weights")[0]
+    assert weights["time"] == 1.0 and weights["distance"] == 0.0 and venv.get_attr("shaping_potential") == ["speed"]
     val = json.loads((out / "eval" / "validation.json").read_text())
     assert val["timesteps"][:2] == [256, 512] and val["best"] is not None
     agent = load(out / "eval" / val["best"]["model"])

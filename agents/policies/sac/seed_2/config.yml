@@ -27,7 +27,7 @@ hyperparameters:
     time_constant_s: 0.05
   features: creep
   gamma: 0.96
-  gradient_steps: 4
+  gradient_steps: 8
   initial_action: -0.5
   learning_rate: 0.0003
   learning_starts: 5000
@@ -54,6 +54,7 @@ hyperparameters:
   sde_sample_freq: 1
   shaping:
     deceleration_mps2: 2.5
+    objective: time
   target_entropy: -4.0
   tau: 0.005
   terminate_on_lock: 0.3
@@ -62,4 +63,4 @@ hyperparameters:
   use_sde_at_warmup: true
   vec_env: batched
 seed: 2
-timesteps: 300000
+timesteps: 200000
