@@ -217,7 +217,7 @@ def _objective(args: argparse.Namespace, recipe: dict[str, Any], params: list[Pa
                         log.close()
                         trial.set_user_attr("wall_s", time.perf_counter() - t0)
                         raise optuna.TrialPruned(f"at seed {seed}, {steps} steps: {best:+.2f} %")
-                reported = len(progress)
+                reported = max(reported, len(progress))      # a read mid-write gives [], not a restart
                 if done:
                     break
                 time.sleep(1.0)
@@ -226,7 +226,7 @@ def _objective(args: argparse.Namespace, recipe: dict[str, Any], params: list[Pa
                 tail = (folder / f"seed_{seed}.log").read_text().strip().splitlines()[-1:]
                 raise RuntimeError(f"trial {trial.number}, seed {seed}: train.py failed ({proc.returncode}): "
                                    f"{tail[0] if tail else ''}; log in {folder / f'seed_{seed}.log'}")
-            if not progress:
+            if reported == 0:
                 raise RuntimeError(f"trial {trial.number}, seed {seed}: train.py wrote no validation "
                                    f"(is eval_freq above --timesteps {args.timesteps}?)")
             bests.append(best)
