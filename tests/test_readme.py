@@ -67,6 +67,11 @@ def test_every_command_line_parses():
             from agents.goals import build_parser as goals_parser
 
             goals_parser().parse_args(args[3:])
+        elif args[1:3] == ["-m", "agents.tune"]:
+            from agents.tune import build_parser as tune_parser, parse_param
+
+            for spec in tune_parser().parse_args(args[3:]).param:
+                parse_param(spec)
         elif args[1:3] == ["-m", "agents.protocol"]:
             from agents.protocol import build_parser as protocol_parser
             from agents.registry import check_agent_name
