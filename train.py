@@ -167,14 +167,26 @@ def warm_start(model, env, pretrain_cfg: dict[str, Any], seed: int, out: Path) -
           f"actor mse {losses['actor_mse']:.4f}, critic mse {losses['critic_mse']:.4f}")
 
 
+def threads_per_job(jobs: int) -> str:
+    """The numba threads each of ``jobs`` child runs gets: the cores shared out, at least one."""
+    import os
+
+    return str(max(1, (os.cpu_count() or 1) // jobs))
+
+
+def child_env(threads: str) -> dict[str, str]:
+    """The environment of a child training run: ``threads`` numba threads and one torch (OMP) thread."""
+    import os
+
+    return {**os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"}
+
+
 def run_command(cmd: list[str], threads: str, cwd: Path | None = None) -> tuple[int, str]:
     """Run one seed's train.py command with ``threads`` numba threads (one torch thread); (exit code,
     last line of its output). Local processes and Ray tasks both run it."""
-    import os
     import subprocess as sp
 
-    res = sp.run(cmd, capture_output=True, text=True, cwd=cwd,
-                 env={**os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"})
+    res = sp.run(cmd, capture_output=True, text=True, cwd=cwd, env=child_env(threads))
     out = (res.stdout + res.stderr).strip()
     return res.returncode, out.splitlines()[-1] if out else ""
 
@@ -202,7 +214,7 @@ def run_seeds(args: argparse.Namespace, argv: list[str]) -> int:
         raise SystemExit(f"train.py: --jobs {args.jobs}: must be at least 1")
     commands = [[sys.executable, str(ROOT / "train.py"), *base, "--seed", str(s), "--out", str(args.out / f"seed_{s}"),
                  "--no-progress"] for s in args.seeds]
-    threads = str(max(1, cores // jobs))
+    threads = threads_per_job(jobs)
     t0 = time.perf_counter()
     if args.ray is not None:
         results = _run_on_ray(commands, args.ray, threads)

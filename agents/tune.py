@@ -175,53 +175,57 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _recipe(args: argparse.Namespace) -> dict[str, Any]:
+def _train_module():
     sys.path.insert(0, str(ROOT))
     import train
 
-    return train.load_config(args.config, args.env, args.algo, args.set)
+    return train
+
+
+def _study_options(args: argparse.Namespace) -> list[str]:
+    """The study's own ``--set`` options, as train.py arguments."""
+    return [x for s in args.set for x in ("--set", s)]
 
 
 def _objective(args: argparse.Namespace, recipe: dict[str, Any], params: list[Param], threads: str, lock):
     import optuna
 
+    env = _train_module().child_env(threads)
+
     def objective(trial) -> float:
         cfg = apply_params(recipe, {p.name: p.suggest(trial) for p in params})
         folder = args.out / f"trial_{trial.number}"
         trial.set_user_attr("folder", str(folder))
-        env = {**os.environ, "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"}
         base = [sys.executable, str(ROOT / "train.py"), "--algo", args.algo, "--env", args.env,
                 "--timesteps", str(args.timesteps), "--config", str(args.config), "--no-progress",
-                *[x for s in args.set for x in ("--set", s)], *set_options(recipe, cfg)]
+                *_study_options(args), *set_options(recipe, cfg)]
         bests: list[float] = []
         t0 = time.perf_counter()
+        folder.mkdir(parents=True, exist_ok=True)
         for k, seed in enumerate(args.seeds):
             run = folder / f"seed_{seed}"
-            folder.mkdir(parents=True, exist_ok=True)
-            log = open(folder / f"seed_{seed}.log", "w")
-            proc = subprocess.Popen([*base, "--seed", str(seed), "--out", str(run)], cwd=ROOT, env=env,
-                                    stdout=log, stderr=subprocess.STDOUT)
             reported = 0
             best = math.inf
-            while True:
-                done = proc.poll() is not None
-                progress = validation_progress(run)
-                for steps, score in progress[reported:]:
-                    best = min(best, score)
-                    with lock:                          # Optuna's trial API from several threads
-                        trial.report(sum(bests + [best]) / (k + 1), k * args.timesteps + steps)
-                        prune = trial.should_prune()
-                    if prune:
-                        proc.kill()
-                        proc.wait()
-                        log.close()
-                        trial.set_user_attr("wall_s", time.perf_counter() - t0)
-                        raise optuna.TrialPruned(f"at seed {seed}, {steps} steps: {best:+.2f} %")
-                reported = max(reported, len(progress))      # a read mid-write gives [], not a restart
-                if done:
-                    break
-                time.sleep(1.0)
-            log.close()
+            with open(folder / f"seed_{seed}.log", "w") as log:
+                proc = subprocess.Popen([*base, "--seed", str(seed), "--out", str(run)], cwd=ROOT, env=env,
+                                        stdout=log, stderr=subprocess.STDOUT)
+                while True:
+                    done = proc.poll() is not None
+                    progress = validation_progress(run)
+                    for steps, score in progress[reported:]:
+                        best = min(best, score)
+                        with lock:                          # Optuna's trial API from several threads
+                            trial.report(sum(bests + [best]) / (k + 1), k * args.timesteps + steps)
+                            prune = trial.should_prune()
+                        if prune:
+                            proc.kill()
+                            proc.wait()
+                            trial.set_user_attr("wall_s", time.perf_counter() - t0)
+                            raise optuna.TrialPruned(f"at seed {seed}, {steps} steps: {best:+.2f} %")
+                    reported = max(reported, len(progress))      # a read mid-write gives [], not a restart
+                    if done:
+                        break
+                    time.sleep(1.0)
             if proc.returncode != 0:
                 tail = (folder / f"seed_{seed}.log").read_text().strip().splitlines()[-1:]
                 raise RuntimeError(f"trial {trial.number}, seed {seed}: train.py failed ({proc.returncode}): "
@@ -255,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                             ("--jobs", 1 if args.jobs is None else args.jobs)):
             if value < 1:
                 raise ValueError(f"{name} = {value}: must be at least 1")
-        recipe = _recipe(args)
+        recipe = _train_module().load_config(args.config, args.env, args.algo, args.set)
         if not recipe.get("protocol"):
             raise ValueError(f"[{args.env}][{args.algo}] has no protocol: the search scores trials on its "
                              f"validation; add --set 'protocol={{eval_freq: N}}'")
@@ -269,9 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         raise SystemExit("agents.tune needs optuna: pip install -e '.[rl]'") from None
 
-    cores = os.cpu_count() or 1
-    jobs = args.jobs or cores
-    threads = str(max(1, cores // jobs))
+    jobs = args.jobs or os.cpu_count() or 1
+    threads = _train_module().threads_per_job(jobs)
     args.out.mkdir(parents=True, exist_ok=True)
     storage = JournalStorage(JournalFileBackend(str(args.out / "study.log")))
     sampler = optuna.samplers.TPESampler(seed=args.sampler_seed, n_startup_trials=args.startup_trials)
@@ -298,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     if complete:
         best = min(complete, key=lambda t: t.value)
         cfg = apply_params(recipe, {p.name: p.value(best.params[p.name]) for p in params})
-        options = [*(x for s in args.set for x in ("--set", s)), *set_options(recipe, cfg)]
+        options = [*_study_options(args), *set_options(recipe, cfg)]
         (args.out / "best.yml").write_text(yaml.safe_dump(
             {"trial": best.number, "value_pct": best.value, "params": best.params, "set": options[1::2],
              "folder": best.user_attrs.get("folder")}, sort_keys=False))
