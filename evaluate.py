@@ -1,4 +1,5 @@
-"""Score agents on HSBrake scenarios with one evaluation, print one table, write JSON, CSV and figures.
+"""Score agents on HSBrake scenarios with one evaluation, print one table, write JSON, CSV, the comparison
+table (Markdown, as the README shows it) and figures.
 
     python evaluate.py --agents ppo optimal-constant wsp --env HSBrake-v0 --initial-speed 70 --rail dry
     python evaluate.py            # the standard comparison (shipped learned agents against the baselines)
@@ -7,8 +8,8 @@ Agents: constant:TORQUE_NM, optimal-constant (largest constant torque with no lo
 scenario), optimal-constant-dry (the dry-rail optimum applied whatever the rail), wsp (wheel-slide
 protection), slip-pi (creep PI control), creep-oracle (the slip controller at the best constant creep
 target for the scenario), the shipped learned agents ppo and sac (from the reward alone, on the
-torques) and learned (creep targets over the PI loop), ppo-imitation (the behaviour clone of slip-pi),
-or a run folder / model .zip.
+torques) and learned (creep targets over the PI loop), or a run folder (its protocol-chosen checkpoint) /
+model .zip.
 Scenarios: every combination of --initial-speed and --rail; "change" is dry rail turning wet at a
 random point 30-300 m ahead (one draw per episode seed). The same seeds serve every agent.
 """
@@ -107,7 +108,7 @@ def draw_figures(results, rows, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     # the paper's Fig. 4: speed and wheel angular speeds against time, per agent, per scenario (first seed)
-    from agents.evaluation import scenario_label
+    from agents.protocol.evaluation import scenario_label
 
     first_seed = min(r.seed for r in results)
     by_scenario: dict[str, list] = {}
@@ -160,7 +161,7 @@ def draw_figures(results, rows, out: Path) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     sys.path.insert(0, str(ROOT))
-    from agents.evaluation import evaluate_case, format_table, summarise
+    from agents.protocol.evaluation import comparison_table, evaluate_case, format_table, summarise
     from brake_env.studies.runner import run_cases
 
     check_args(args)
@@ -175,7 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps({"env": args.env, "rows": rows, "episodes": [r.row() for r in results]}, indent=1))
     write_csv(rows, csv_path)
-    written = [json_path, csv_path]
+    out.mkdir(parents=True, exist_ok=True)
+    md_path = out / "comparison.md"
+    md_path.write_text(comparison_table(rows))
+    written = [json_path, csv_path, md_path]
     if not args.no_figures:
         written += draw_figures(results, rows, out)
     print(f"\nwrote {', '.join(str(p) for p in written)}")

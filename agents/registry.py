@@ -1,47 +1,79 @@
-"""Agents by name, as evaluate.py takes them."""
+"""Agents by name, as ``evaluate.py`` takes them: the baselines, the shipped learned agents, or a run's model.
+
+The shipped learned agents are named in one file, ``agents/policies/manifest.yml``: for each name the recipe,
+its seeds (run folders under ``agents/policies/``) and the one seed the name loads, with that seed's
+protocol-chosen checkpoint. Nothing is found by scanning folders at load time.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 from .base import Agent
-from .rule_based import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
+from .baselines.controllers import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
+
+__all__ = ["POLICIES", "MANIFEST", "ShippedAgent", "shipped_agents", "make_agent", "check_agent_name", "NAMES",
+           "FIXED_NAMES", "BASELINE_NAMES"]
 
 POLICIES = Path(__file__).resolve().parent / "policies"
-IMITATION_POLICY = POLICIES / "ppo-imitation"     # the behaviour clone of slip-pi (a documented option, docs/agents.md)
-LEARNED_RUNS = POLICIES / "learned"
-# shipped agents trained with several seeds through the protocol: name -> folder of seed_* runs
-SHIPPED_RUNS = {"learned": LEARNED_RUNS, "ppo": POLICIES / "ppo", "sac": POLICIES / "sac"}
+MANIFEST = POLICIES / "manifest.yml"
+
+BASELINE_NAMES = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle")
 
 
-def best_checkpoint(runs: Path) -> Path:
-    """Of the committed seeds in ``runs`` (seed_*/), the checkpoint with the best validation score (the
-    protocol's choice; the test set plays no part in it). A checkpoint that failed a validation
-    episode (no stop) scores as infinitely long."""
-    import json
+@dataclass(frozen=True, kw_only=True)
+class ShippedAgent:
+    """One entry of the manifest: ``name`` loads ``checkpoint`` of the seed folder ``shipped`` (both relative to
+    ``agents/policies``); ``seeds`` are every seed folder of the recipe (the shipped one among them), whose
+    ``test.json`` the aggregate reads; ``recipe`` names the recipe and its version."""
 
-    best = None
-    for val in sorted(Path(runs).glob("seed_*/eval/validation.json")):
-        b = json.loads(val.read_text())["best"]
-        score = b["mean_over_limit_pct"] if b["mean_over_limit_pct"] is not None else float("inf")
-        if best is None or score < best[0]:
-            best = (score, val.parent / b["model"])
-    if best is None:
-        raise FileNotFoundError(f"no trained seeds (seed_*/eval/validation.json) in {runs}")
-    return best[1]
+    name: str
+    recipe: str
+    seeds: tuple[str, ...]
+    shipped: str
+    checkpoint: str
 
+    @property
+    def model_path(self) -> Path:
+        return POLICIES / self.shipped / self.checkpoint
 
-def learned_checkpoint() -> Path:
-    """The shipped ``learned`` agent (:func:`best_checkpoint` of agents/policies/learned)."""
-    return best_checkpoint(LEARNED_RUNS)
-NAMES = ("constant:TORQUE_NM", "optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle",
-         "ppo, sac (learned from the reward alone, on the torques)", "learned (creep targets over the PI loop)",
-         "ppo-imitation (the behaviour clone of slip-pi)",
-         "PATH (a run folder or model .zip)")
+    @property
+    def seed_folders(self) -> tuple[Path, ...]:
+        return tuple(POLICIES / s for s in self.seeds)
 
 
-FIXED_NAMES = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle", "ppo", "sac", "learned",
-               "ppo-imitation")     # the named agents: the baselines and the shipped learned ones
+def shipped_agents(manifest: Path = MANIFEST) -> dict[str, ShippedAgent]:
+    """The manifest's entries by name; a ValueError naming the file and the entry for a malformed one."""
+    try:
+        table = yaml.safe_load(Path(manifest).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ValueError(f"{manifest}: not a readable manifest ({err})") from None
+    if not isinstance(table, dict):
+        raise ValueError(f"{manifest}: must map agent names to entries")
+    out = {}
+    for name, entry in table.items():
+        fields = {"recipe", "seeds", "shipped", "checkpoint"}
+        if not isinstance(entry, dict) or set(entry) != fields:
+            raise ValueError(f"{manifest}: entry {name!r} must have exactly the keys {sorted(fields)}")
+        seeds = tuple(str(s) for s in entry["seeds"])
+        if entry["shipped"] not in seeds:
+            raise ValueError(f"{manifest}: entry {name!r}: shipped = {entry['shipped']!r} is not one of its seeds")
+        out[str(name)] = ShippedAgent(name=str(name), recipe=str(entry["recipe"]), seeds=seeds,
+                                      shipped=str(entry["shipped"]), checkpoint=str(entry["checkpoint"]))
+    return out
+
+
+LEARNED_NAMES = ("ppo", "sac", "learned")
+NAMES = ("constant:TORQUE_NM", *BASELINE_NAMES, "ppo, sac (learned from the reward alone, on the torques)",
+         "learned (creep targets over the PI loop)", "PATH (a run folder or model .zip)")
+FIXED_NAMES = (*BASELINE_NAMES, *LEARNED_NAMES)     # the named agents: the baselines and the shipped learned ones
+
+
+def _is_path(name: str) -> bool:
+    return Path(name).exists() or "/" in name or name.endswith(".zip")
 
 
 def check_agent_name(name: str) -> None:
@@ -52,42 +84,35 @@ def check_agent_name(name: str) -> None:
     if name.startswith("constant:"):
         make_agent(name)              # cheap: it only parses the torque
         return
-    path = Path(name)
-    if path.exists() or "/" in name or name.endswith(".zip"):
-        from .rl import _resolve
+    if _is_path(name):
+        from .rl.loading import resolve_model
 
-        _resolve(path, "model")
+        resolve_model(Path(name))
         return
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")
 
 
 def make_agent(name: str) -> Agent:
-    """constant:10000, optimal-constant, optimal-constant-dry, wsp, slip-pi, ppo, or a saved model's path."""
+    """constant:10000, optimal-constant, optimal-constant-dry, wsp, slip-pi, creep-oracle, ppo, sac, learned, or a
+    run folder (its protocol-chosen checkpoint) or a saved model's path."""
     if name.startswith("constant:"):
         try:
             torque = float(name.split(":", 1)[1])
         except ValueError:
             raise ValueError(f"agent {name!r}: constant:TORQUE_NM needs a number of N m") from None
         return ConstantTorque(torque)
-    if name == "optimal-constant":
-        return OptimalConstantTorque()
-    if name == "optimal-constant-dry":
-        return OptimalConstantTorque(rail="dry")
-    if name == "wsp":
-        return WheelSlideProtection()
-    if name == "slip-pi":
-        return SlipPI()
-    if name == "creep-oracle":
-        return CreepOracle()
-    if name in SHIPPED_RUNS or name == "ppo-imitation":
-        from .rl import load
+    baselines = {"optimal-constant": OptimalConstantTorque, "optimal-constant-dry": lambda: OptimalConstantTorque(rail="dry"),
+                 "wsp": WheelSlideProtection, "slip-pi": SlipPI, "creep-oracle": CreepOracle}
+    if name in baselines:
+        return baselines[name]()
+    if name in LEARNED_NAMES:
+        from .rl.loading import load
 
-        agent = load(best_checkpoint(SHIPPED_RUNS[name]) if name in SHIPPED_RUNS else IMITATION_POLICY)
+        agent = load(shipped_agents()[name].model_path)
         agent.name = name
         return agent
-    path = Path(name)
-    if path.exists() or "/" in name or name.endswith(".zip"):
-        from .rl import load
+    if _is_path(name):
+        from .rl.loading import load
 
-        return load(path)             # a missing path raises FileNotFoundError naming it
+        return load(Path(name))       # a missing path raises FileNotFoundError naming it
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")

@@ -21,7 +21,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import brake_env  # noqa: E402,F401
-from agents.protocol import VALIDATION, evaluate_cases  # noqa: E402
+from agents.protocol.suites import VALIDATION
+from agents.protocol.validation import evaluate_cases  # noqa: E402
 from agents.registry import make_agent  # noqa: E402
 
 

@@ -40,9 +40,9 @@ def _register() -> None:
     for env_id, kwargs in specs.items():
         if env_id not in registry:
             register(id=env_id, entry_point="brake_env.env:HSBrakeEnv", kwargs=kwargs,
-                     vector_entry_point="brake_env.vector:HSBrakeVectorEnv")
+                     vector_entry_point="brake_env.vector_env:HSBrakeVectorEnv")
 
 
 _register()
 
-from . import batch, env, vector  # noqa: E402,F401  (brake_env.env.HSBrakeEnv etc. after `import brake_env`)
+from . import batch_simulator, env, vector_env  # noqa: E402,F401  (brake_env.env.HSBrakeEnv etc. after `import brake_env`)

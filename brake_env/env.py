@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Sequence
 
@@ -9,12 +10,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .env_config import (ENV_OWNED_OPTIONS, IRREGULARITY_CHOICES, RAIL_CHOICES, SHAPING_POTENTIALS, EnvConfig,
+                         check_irregularity, check_rail, check_speed)
 from .options import build_scenario
 from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_adhesion
 from .layout import S_A, S_S, S_STOP_S, S_STOP_T, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
 
-SHAPING_POTENTIALS = ("energy", "speed")
 
 __all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_infos"]
 
@@ -35,10 +37,6 @@ def unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
     return [{key: col[i] for key, col in cols.items()} for i in range(n)]
 
 
-RAIL_CHOICES = ("dry", "wet", "change")
-# simulator options the env sets from its own arguments (a value in simulator_options would be overridden)
-ENV_OWNED_OPTIONS = ("actuator_time_constant_s", "actuator_rate_limit_nm_per_s", "creep_allowance", "control_interval_s")
-IRREGULARITY_CHOICES = ("sinusoid", "random", "smooth")
 SPEED_SCALE_MPS = 100.0
 DECELERATION_SCALE_MPS2 = 10.0
 CONTACT_FORCE_MAX = 10.0          # observation bound, in static wheel loads
@@ -151,7 +149,13 @@ class HSBrakeEnv(gym.Env):
     ## Arguments
 
     ``gymnasium.make("HSBrake-v0", **kwargs)`` or ``reset(options={...})`` for the scenario keys
-    (``initial_speed_mps``, ``rail``, ``irregularity``):
+    (``initial_speed_mps``, ``rail``, ``irregularity``). The keywords are grouped, validated and kept in
+    ``env.unwrapped.config``, an :class:`~brake_env.env_config.EnvConfig` of four frozen groups that the
+    vector env shares: ``scenario`` (the speed, rail, irregularity, track, time limit and exploring starts),
+    ``observation`` (``observe_train_speed``, ``sensor_noise``), ``reward`` (the weights, shaping and
+    termination options) and ``actuator`` (control interval, torque range, actuator dynamics);
+    ``HSBrakeEnv(config, **kwargs)`` takes a config with keywords changed on top, and
+    ``env.unwrapped.episode_config()`` the config that rebuilds the current episode:
 
     - ``initial_speed_mps``: a speed or a ``(low, high)`` range (m/s), default 70;
     - ``rail``: ``"dry"``, ``"wet"``, ``"change"`` (dry, then wet from a point drawn uniformly in
@@ -184,128 +188,55 @@ class HSBrakeEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
 
-    def __init__(
-        self,
-        initial_speed_mps: float | Sequence[float] = 70.0,
-        rail: str | Sequence[str] | AdhesionParams | RailCondition = "dry",
-        wet_start_m: Sequence[float] = (30.0, 300.0),
-        wet_length_m: float | None = None,
-        irregularity: str | Sequence[str] | Irregularity = "sinusoid",
-        irregularity_level: str = "low",
-        track: str = "mem",
-        control_interval_s: float = 0.01,
-        max_torque_nm: float = 25e3,
-        actuator_time_constant_s: float = 0.1,
-        actuator_rate_limit_nm_per_s: float = 0.0,
-        sensor_noise: float = 0.0,
-        observe_train_speed: bool = True,
-        distance_weight: float = 1.0,
-        distance_scale_m: float = 1000.0,
-        lock_weight: float = 1.0,
-        creep_weight: float = 1.0,
-        creep_allowance: float = 0.1,
-        torque_rate_weight: float = 0.0,
-        time_weight: float = 0.0,
-        shaping_deceleration_mps2: float = 0.0,
-        shaping_potential: str = "energy",
-        terminate_on_lock: bool = False,
-        lock_termination_penalty: float = 1.0,
-        lock_termination_deceleration_mps2: float = 1.0,
-        max_episode_s: float | str | None = "auto",
-        slide_start_probability: float = 0.0,
-        slide_start_creep: Sequence[float] = (0.05, 0.5),
-        simulator_options: dict[str, Any] | None = None,
-        render_mode: str | None = None,
-    ) -> None:
-        self._speed_range = self._check_speed(initial_speed_mps)
-        self._rail_spec = self._check_rail(rail)
-        try:
-            lo, hi = (float(x) for x in wet_start_m)
-        except (TypeError, ValueError):
-            raise ValueError(f"wet_start_m = {wet_start_m!r}: must be (low, high) in m with 0 <= low <= high") from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
-            raise ValueError(f"wet_start_m = {wet_start_m!r}: must be (low, high) with 0 <= low <= high")
-        self.wet_start_m = (lo, hi)
-        if wet_length_m is not None and not (math.isfinite(wet_length_m) and wet_length_m > 0):
-            raise ValueError(f"wet_length_m = {wet_length_m!r} is outside the allowed range (0, inf) m")
-        self.wet_length_m = wet_length_m
-        self._irr_spec = self._check_irregularity(irregularity)
-        if irregularity_level not in ("low", "high"):
-            raise ValueError(f"irregularity_level = {irregularity_level!r}: must be 'low' or 'high'")
-        self.irregularity_level = irregularity_level
-        if track not in ("mem", "rigid"):
-            raise ValueError(f"track = {track!r}: must be 'mem' or 'rigid'")
-        self.track = track
-        for name, value, low in (("control_interval_s", control_interval_s, 1e-4), ("max_torque_nm", max_torque_nm, 1.0),
-                                 ("distance_scale_m", distance_scale_m, 1e-3)):
-            if not (math.isfinite(value) and value >= low):
-                raise ValueError(f"{name} = {value!r} is outside the allowed range [{low}, inf)")
-        for name, value in (("sensor_noise", sensor_noise), ("distance_weight", distance_weight),
-                            ("lock_weight", lock_weight), ("creep_weight", creep_weight),
-                            ("torque_rate_weight", torque_rate_weight), ("time_weight", time_weight),
-                            ("shaping_deceleration_mps2", shaping_deceleration_mps2),
-                            ("lock_termination_penalty", lock_termination_penalty)):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} = {value!r} is outside the allowed range [0, inf)")
-        if shaping_potential not in SHAPING_POTENTIALS:
-            raise ValueError(f"shaping_potential = {shaping_potential!r}: must be one of {SHAPING_POTENTIALS}")
-        if shaping_potential == "speed" and shaping_deceleration_mps2 > 0.0 and time_weight == 0.0:
-            raise ValueError("shaping_potential = 'speed' scales with time_weight = 0.0, which switches the shaping "
-                             "off: set time_weight > 0 (e.g. 1 with distance_weight 0) or shaping_potential 'energy'")
-        if not (math.isfinite(lock_termination_deceleration_mps2) and lock_termination_deceleration_mps2 > 0.0):
-            raise ValueError(f"lock_termination_deceleration_mps2 = {lock_termination_deceleration_mps2!r} is outside "
-                             "the allowed range (0, inf) m/s^2")
+    def __init__(self, config: EnvConfig | None = None, *, render_mode: str | None = None, **kwargs: Any) -> None:
+        """``config`` (default: :class:`EnvConfig` ()) with any flat keyword of Arguments changed (``kwargs``)."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r}: must be one of {self.metadata['render_modes']}")
-        self.control_interval_s = float(control_interval_s)
-        self.max_torque_nm = float(max_torque_nm)
-        self.sensor_noise = float(sensor_noise)
-        self.observe_train_speed = bool(observe_train_speed)
-        if not (max_episode_s is None or max_episode_s == "auto"
-                or (isinstance(max_episode_s, (int, float)) and math.isfinite(max_episode_s) and max_episode_s > 0)):
-            raise ValueError(f"max_episode_s = {max_episode_s!r}: must be 'auto', None (no limit) or a time > 0 s")
-        self.max_episode_s = max_episode_s
-        p = slide_start_probability
-        if isinstance(p, bool) or not isinstance(p, (int, float)) or not (0.0 <= p <= 1.0):
-            raise ValueError(f"slide_start_probability = {p!r} is outside the allowed range [0, 1]")
-        try:
-            c_lo, c_hi = (float(x) for x in slide_start_creep)
-            valid = 0.0 < c_lo <= c_hi < 1.0
-        except (TypeError, ValueError):
-            valid = False
-        if not valid:
-            raise ValueError(f"slide_start_creep = {slide_start_creep!r}: must be (low, high) creeps with "
-                             "0 < low <= high < 1")
-        self.slide_start_probability, self.slide_start_creep = float(p), (c_lo, c_hi)
-        for name, value in (("terminate_on_lock", terminate_on_lock), ("observe_train_speed", observe_train_speed)):
-            if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"{name} = {value!r}: must be True or False")
-        owned = sorted(set(simulator_options or {}) & set(ENV_OWNED_OPTIONS))
-        if owned:
-            raise ValueError(f"simulator_options has {owned}: these are arguments of the env itself; pass them "
-                             f"as gymnasium.make(..., {owned[0]}=...)")
-        self.weights = {"distance": float(distance_weight), "lock": float(lock_weight),
-                        "creep": float(creep_weight), "torque_rate": float(torque_rate_weight),
-                        "time": float(time_weight)}
-        self.shaping_deceleration_mps2 = float(shaping_deceleration_mps2)
-        self.shaping_potential = shaping_potential
-        self.terminate_on_lock = bool(terminate_on_lock)
-        self.lock_termination_penalty = float(lock_termination_penalty)
-        self.lock_termination_deceleration_mps2 = float(lock_termination_deceleration_mps2)
-        self._term_names = (*self.weights, "shaping", "lock_termination")
-        self.distance_scale_m = float(distance_scale_m)
-        self.creep_allowance = float(creep_allowance)
+        if config is not None and not isinstance(config, EnvConfig):
+            raise ValueError(f"config = {config!r}: must be an EnvConfig (or pass the keywords themselves)")
+        self.config = (config or EnvConfig()).replace(**kwargs)
         self.render_mode = render_mode
-        self._sim_options = dict(simulator_options or {})
-        self._sim_options.update(actuator_time_constant_s=float(actuator_time_constant_s),
-                                 actuator_rate_limit_nm_per_s=float(actuator_rate_limit_nm_per_s),
-                                 creep_allowance=float(creep_allowance),
-                                 control_interval_s=float(control_interval_s))
-        # a first scenario validates every option now, not at the first reset
+        self._apply_config()
+        # a first scenario validates every simulator option now, not at the first reset
         self._sim = Simulator(self._scenario(self._speed_range[0], self._fixed_rail(), self._fixed_irregularity()))
         self.static_load_n = self._sim.static_wheel_load_n
         self.wheel_radius_m = self._sim.scenario.train.Rw
+        self._build_observation_layout()
+        self._steps_per_control = self._sim.scenario.numerics.steps(self.control_interval_s)
+        dt = self._sim.scenario.numerics.time_step_s
+        if abs(self._steps_per_control * dt - self.control_interval_s) > 1e-9 * self.control_interval_s:
+            raise ValueError(f"control_interval_s = {self.control_interval_s!r} is not a whole number of time steps "
+                             f"(time_step_s = {dt!r}): use a multiple such as {max(1, self._steps_per_control) * dt:g}")
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self._last_command = np.zeros(4)
+        self._renderer = None
+        self._steps = 0
+        self._ended = True           # no episode until reset()
+        self._limit_steps: int | None = None
+        self._potential_now = 0.0
 
+    def _apply_config(self) -> None:
+        """The config's values as the attributes the step code reads (one place that unpacks it)."""
+        sc, ob, rw, ac = self.config.scenario, self.config.observation, self.config.reward, self.config.actuator
+        self._speed_range, self._rail_spec, self._irr_spec = sc.speed_range_mps, sc.rail, sc.irregularity
+        self.wet_start_m, self.wet_length_m = sc.wet_start_m, sc.wet_length_m
+        self.irregularity_level, self.track, self.max_episode_s = sc.irregularity_level, sc.track, sc.max_episode_s
+        self.slide_start_probability, self.slide_start_creep = sc.slide_start_probability, sc.slide_start_creep
+        self.observe_train_speed, self.sensor_noise = ob.observe_train_speed, ob.sensor_noise
+        self.weights = rw.weights
+        self.distance_scale_m, self.creep_allowance = rw.distance_scale_m, rw.creep_allowance
+        self.shaping_deceleration_mps2, self.shaping_potential = rw.shaping_deceleration_mps2, rw.shaping_potential
+        self.terminate_on_lock, self.lock_termination_penalty = rw.terminate_on_lock, rw.lock_termination_penalty
+        self.lock_termination_deceleration_mps2 = rw.lock_termination_deceleration_mps2
+        self._term_names = (*self.weights, "shaping", "lock_termination")
+        self.control_interval_s, self.max_torque_nm = ac.control_interval_s, ac.max_torque_nm
+        self._sim_options = dict(self.config.simulator_options)
+        self._sim_options.update(actuator_time_constant_s=ac.actuator_time_constant_s,
+                                 actuator_rate_limit_nm_per_s=ac.actuator_rate_limit_nm_per_s,
+                                 creep_allowance=rw.creep_allowance, control_interval_s=ac.control_interval_s)
+
+    def _build_observation_layout(self) -> None:
+        """``observation_structure`` (the named slices), the bounds, scales and nominal noise of each entry."""
         names = [("wheel_speed", 4, 0.0, 2.0)]
         if self.observe_train_speed:
             names.append(("train_speed", 1, 0.0, 2.0))
@@ -334,53 +265,14 @@ class HSBrakeEnv(gym.Env):
         self._obs_scale = scale
         self._noise_std = self.sensor_noise * noise
         self._obs_buffer = np.empty(k)
-        self._steps_per_control = self._sim.scenario.numerics.steps(self.control_interval_s)
-        dt = self._sim.scenario.numerics.time_step_s
-        if abs(self._steps_per_control * dt - self.control_interval_s) > 1e-9 * self.control_interval_s:
-            raise ValueError(f"control_interval_s = {control_interval_s!r} is not a whole number of time steps "
-                             f"(time_step_s = {dt!r}): use a multiple such as {max(1, self._steps_per_control) * dt:g}")
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self._last_command = np.zeros(4)
-        self._renderer = None
-        self._steps = 0
-        self._ended = True           # no episode until reset()
-        self._limit_steps: int | None = None
-        self._potential_now = 0.0
 
-    # ---------------------------------------------------------------- argument checks
-    @staticmethod
-    def _check_speed(value: Any) -> tuple[float, float]:
-        arr = np.atleast_1d(np.asarray(value, dtype=np.float64))
-        if arr.size == 1:
-            arr = np.array([arr[0], arr[0]])
-        if arr.size != 2 or not np.all(np.isfinite(arr)) or arr[0] > arr[1] or arr[0] <= 0 or arr[1] > 150:
-            raise ValueError(f"initial_speed_mps = {value!r}: must be a speed or (low, high) within (0, 150] m/s")
-        return float(arr[0]), float(arr[1])
-
-    @staticmethod
-    def _check_choices(name: str, value: Any, allowed: tuple[str, ...], objects: tuple[type, ...]) -> Any:
-        """An object of one of ``objects`` as it is, else a tuple of names from ``allowed``."""
-        if isinstance(value, objects):
-            return value
-        kinds = " or ".join(o.__name__ for o in objects)
-        if isinstance(value, str):
-            choices = (value,)
-        elif isinstance(value, (list, tuple)):
-            choices = tuple(value)
-        else:
-            raise ValueError(f"{name} = {value!r}: must be one of {allowed}, a sequence of them, or a {kinds}")
-        if not choices or any(not isinstance(c, str) or c not in allowed for c in choices):
-            raise ValueError(f"{name} = {value!r}: must be one of {allowed}, a sequence of them, or a {kinds}")
-        return choices
-
-    @classmethod
-    def _check_rail(cls, value: Any) -> Any:
-        return cls._check_choices("rail", value, RAIL_CHOICES, (AdhesionParams, RailCondition))
-
-    @classmethod
-    def _check_irregularity(cls, value: Any) -> Any:
-        return cls._check_choices("irregularity", value, IRREGULARITY_CHOICES, (Irregularity,))
+    def episode_config(self) -> EnvConfig:
+        """The config that rebuilds the current episode's scenario exactly: this env's, with the initial speed,
+        the rail and the irregularity fixed to the episode's draws (``reset()`` first)."""
+        sc = self._sim.scenario
+        return dataclasses.replace(self.config, scenario=dataclasses.replace(
+            self.config.scenario, initial_speed_mps=sc.initial_speed_mps, rail=sc.rail, irregularity=sc.irregularity))
 
     @staticmethod
     def _choose(choices: tuple[str, ...], rng: np.random.Generator) -> str:
@@ -426,10 +318,10 @@ class HSBrakeEnv(gym.Env):
 
     def _draw_scenario(self, rng: np.random.Generator, options: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
         """The episode's scenario, drawn from ``rng`` (the env's ``np_random`` at reset; a copy of it to
-        predict the next episode, brake_env.vector), and its labels."""
-        speed = self._check_speed(options["initial_speed_mps"]) if "initial_speed_mps" in options else self._speed_range
-        rail_spec = self._check_rail(options["rail"]) if "rail" in options else self._rail_spec
-        irr_spec = self._check_irregularity(options["irregularity"]) if "irregularity" in options else self._irr_spec
+        predict the next episode, brake_env.vector_env), and its labels."""
+        speed = check_speed(options["initial_speed_mps"]) if "initial_speed_mps" in options else self._speed_range
+        rail_spec = check_rail(options["rail"]) if "rail" in options else self._rail_spec
+        irr_spec = check_irregularity(options["irregularity"]) if "irregularity" in options else self._irr_spec
         v0 = speed[0] if speed[0] == speed[1] else float(rng.uniform(*speed))
         rail, rail_label, wet_start = self._draw_rail(rail_spec, rng)
         irregularity, irr_label = self._draw_irregularity(irr_spec, rng)
@@ -561,7 +453,7 @@ class HSBrakeEnv(gym.Env):
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     # The step's measurements, reward, observation and info are written over a leading batch axis:
-    # a lone env is a batch of one, and the vector env (brake_env.vector) runs the same code on the
+    # a lone env is a batch of one, and the vector env (brake_env.vector_env) runs the same code on the
     # stacked state of all its envs, which share this env's configuration.
     @staticmethod
     def _measure(wh: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ from .kernels import polach_force, stretch_index
 from .model import creep_coefficient, quasi_static_wheel_loads
 from .params import Irregularity, Scenario
 
-__all__ = ["AdhesionLimit", "adhesion_limit", "peak_adhesion_force", "peak_adhesion_forces"]
+__all__ = ["AdhesionLimit", "adhesion_limit", "peak_adhesion_force", "peak_adhesion_forces", "PeakAdhesion"]
 
 
 def _cg(q: float, cg0: float, q0: float) -> float:
@@ -63,6 +63,25 @@ def peak_adhesion_forces(v: np.ndarray, q: np.ndarray, adhesion_rows: np.ndarray
         f = 2 * qq * mu / np.pi * (kA * eps / (1 + (kA * eps) ** 2) + np.arctan(kS * eps))
     f = np.where(qq > 0, f, 0.0)
     return f.max(axis=-1)
+
+
+class PeakAdhesion:
+    """The peak adhesion force available at each wheel of a scenario's train, at a given speed, contact forces
+    and travel (the rail condition under each wheel): what an evaluation sets the adhesion used against.
+
+    ``PeakAdhesion(scenario)(speed_mps, contact_force_n, travel_m)`` -> (4,) N, via :func:`peak_adhesion_forces`
+    (about 0.2 % low)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        tr = scenario.train
+        self._cg0 = creep_coefficient(tr.static_wheel_load, scenario.contact, tr.Rw)
+        self._q0 = tr.static_wheel_load
+        self._starts, self._table = scenario.rail.arrays()
+        self._offsets = np.array(tr.wheel_offsets)
+
+    def __call__(self, speed_mps: float, contact_force_n: np.ndarray, travel_m: float) -> np.ndarray:
+        rows = np.array([self._table[stretch_index(travel_m + r, self._starts)] for r in self._offsets])
+        return peak_adhesion_forces(np.full(4, speed_mps), contact_force_n, rows, self._cg0, self._q0)
 
 
 @dataclass(frozen=True)

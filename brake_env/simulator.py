@@ -32,7 +32,7 @@ from .model import (
 from .options import build_scenario
 from .params import Scenario
 
-__all__ = ["Simulator", "BrakingResult", "SimulationError", "SimulationDivergedError",
+__all__ = ["Simulator", "BrakingResult", "SimulationError", "SimulationDivergedError", "scenario_summary", "has_run_in",
            "simulate_braking", "validate_torques"]
 
 GAMMA = 0.5
@@ -125,6 +125,11 @@ def _shared_model(key: tuple, sc: Scenario) -> _Model:
 
 _INITIALS: dict[Scenario, dict[str, np.ndarray]] = {}
 _INITIALS_KEPT = 16
+
+
+def has_run_in(sc: Scenario) -> bool:
+    """Whether the post-run-in state of ``sc`` is cached (a simulator of it then skips the 1 s run-in)."""
+    return _cached_initial(sc) is not None
 
 
 def _cached_initial(sc: Scenario) -> dict[str, np.ndarray] | None:
@@ -321,7 +326,7 @@ class Simulator:
     def _initial_state(self) -> None:
         """Static equilibrium, then the run-in at constant speed; the result is cached per scenario."""
         if self._initial is None and self._prepared is not None and self._prepared[0] == self._scenario:
-            self._initial = self._prepared[1]       # run in ahead of time (brake_env.vector pre-warms)
+            self._initial = self._prepared[1]       # run in ahead of time (brake_env.vector_env pre-warms)
         if self._initial is None:
             self._initial = _cached_initial(self._scenario)
         if self._initial is None:
@@ -650,7 +655,9 @@ class BrakingResult:
 Controller = Callable[[float, Simulator], Sequence[float]]
 
 
-def _scenario_summary(sc: Scenario) -> dict[str, Any]:
+def scenario_summary(sc: Scenario) -> dict[str, Any]:
+    """Everything that defines a scenario, as plain data (a braking result's ``scenario``; a cache key's
+    input), except the irregularity's profile and the rail's stretches, which are arrays."""
     irr = sc.irregularity
     return {
         "initial_speed_mps": sc.initial_speed_mps, "rail": sc.rail.label, "track": sc.track_model,
@@ -698,7 +705,7 @@ def run_braking(sim: Simulator, torque_nm: Any) -> BrakingResult:
         t_s=np.array(cols[0]), travel_m=np.array(cols[1]), speed_mps=np.array(cols[2]),
         deceleration_mps2=np.array(cols[3]), wheel_speed_rad_s=np.array(cols[4]), creep=np.array(cols[5]),
         contact_force_n=np.array(cols[6]), adhesion_force_n=np.array(cols[7]), torque_nm=np.array(cols[8]),
-        locked=np.array(cols[9]), wall_time_s=wall, steps=sim.steps_done, scenario=_scenario_summary(sim.scenario),
+        locked=np.array(cols[9]), wall_time_s=wall, steps=sim.steps_done, scenario=scenario_summary(sim.scenario),
     )
 
 

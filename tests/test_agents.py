@@ -1,6 +1,7 @@
 """Agents: the baselines on the fast env, the adhesion limit, training, saving, evaluate.py end to end."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +13,7 @@ import pytest
 
 import brake_env
 from agents import ConstantTorque, OptimalConstantTorque, SlipPI, WheelSlideProtection, optimal_constant_torque
-from agents.evaluation import run_episode
+from agents.protocol.evaluation import run_episode
 from brake_env.limits import adhesion_limit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,7 +50,7 @@ def test_optimal_constant_torque_locks_no_wheel_and_the_next_torque_up_does():
 
 
 def test_batched_lock_flags_agree_with_full_braking_runs():
-    from agents.rule_based import lock_flags
+    from agents.baselines.controllers import lock_flags
 
     scenario = brake_env.build_scenario(40.0, "wet", "rigid", irregularity="smooth")
     torques = [3e3, 6e3, 9e3, 20e3]
@@ -60,7 +61,7 @@ def test_batched_lock_flags_agree_with_full_braking_runs():
 
 
 def test_creep_oracle_matches_a_brute_force_search_of_the_creep_target():
-    from agents.rule_based import CreepOracle, _episode_env_kwargs, best_creep_target, creep_target_distances
+    from agents.baselines.controllers import CreepOracle, _episode_env_kwargs, best_creep_target, creep_target_distances
 
     env = gym.make("HSBrakeFast-v0", initial_speed_mps=40.0, rail="wet")
     env.reset(seed=0)
@@ -143,7 +144,7 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
         assert (out / name).exists(), name
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert list((out / "tb").iterdir())
-    from agents.rl import RLAgent
+    from agents.rl.loading import RLAgent
 
     env = gym.make("HSBrakeFast-v0")
     obs, _ = env.reset(seed=0)
@@ -151,7 +152,7 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
     a2, _ = RLAgent(out).bind(env).predict(obs)
     assert a1.shape == (4,) and np.array_equal(a1, a2)
     # every model the run wrote loads through one function, with its features and normalisation
-    from agents.rl import load
+    from agents.rl.loading import load
 
     ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
     for model in (out, ckpt, out / "eval" / "best_model.zip"):
@@ -172,8 +173,8 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
 def _replay_pair(out):
     """A trained run's shipped agent, bound to the standard env, beside the run's own training stack (frozen
     normalisation) on the same scenario, both reset from seed 7: (agent, venv, env, venv obs, env obs)."""
-    from agents.rl import load
-    from agents.training import make_training_env
+    from agents.rl.loading import load
+    from agents.rl.recipe import make_training_env
 
     agent = load(out)
     cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
@@ -222,7 +223,7 @@ def test_sac_training_end_to_end(tmp_path):
     out, stdout = _train(tmp_path, "sac", 300, "--set", "learning_starts=100", "--set", "batch_size=32",
                          "--set", "checkpoint_freq=10000", "--set", "eval_freq=10000")
     assert "trained sac" in stdout
-    from agents.rl import RLAgent
+    from agents.rl.loading import RLAgent
 
     env = gym.make("HSBrakeFast-v0")
     agent = RLAgent(out).bind(env)
@@ -231,50 +232,12 @@ def test_sac_training_end_to_end(tmp_path):
     assert r.series["t_s"][-1] == pytest.approx(0.5)
 
 
-@pytest.mark.parametrize("variant", ["tqc", "crossq"])
-def test_sac_variants_train_start_at_the_initial_action_and_reload(tmp_path, variant):
-    """variant: tqc / crossq trains sb3-contrib's TQC / CrossQ under algo sac: the deterministic action starts at
-    initial_action (no gradient step yet), the reloaded agent is that class and gives identical actions, and a
-    variant is refused for PPO and when it is unknown."""
-    pytest.importorskip("sb3_contrib")
-    import sb3_contrib
-
-    from agents.rl import load
-    from agents.training import algo_class
-
-    extra = ["--set", f"variant={variant}", "--set", "learning_starts=10000", "--set", "batch_size=32",
-             "--set", "initial_action=-0.4", "--set", "checkpoint_freq=10000", "--set", "eval_freq=10000"]
-    if variant == "crossq":     # CrossQ has no target network, hence no tau
-        extra += ["--config", str(tmp_path / "crossq.yml")]
-        table = yaml.safe_load((ROOT / "agents" / "hyperparams.yml").read_text())
-        cfg = dict(table["HSBrakeFast-v0"]["sac"], policy_kwargs={"net_arch": {"pi": [16], "qf": [32]}})
-        cfg.pop("tau", None)
-        (tmp_path / "crossq.yml").write_text(yaml.safe_dump({"HSBrakeFast-v0": {"sac": cfg}}))
-    out, stdout = _train(tmp_path, "sac", 200, *extra)
-    assert "trained sac" in stdout
-    env = gym.make("HSBrakeFast-v0")
-    obs, _ = env.reset(seed=0)
-    agent = load(out).bind(env)
-    assert isinstance(agent.model, sb3_contrib.TQC if variant == "tqc" else sb3_contrib.CrossQ)
-    action, _ = agent.predict(obs)
-    assert np.allclose(action, -0.4, atol=0.05)
-    twin = load(out).bind(env)
-    for _ in range(20):
-        action, _ = agent.predict(obs)
-        assert np.array_equal(action, twin.predict(obs)[0])
-        obs, *_ = env.step(action)
-    with pytest.raises(ValueError, match="variant = 'tqc' is for algo 'sac'"):
-        algo_class("ppo", None, "tqc")
-    with pytest.raises(ValueError, match="variant = 'td3'"):
-        algo_class("sac", None, "td3")
-
-
 def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decision(tmp_path):
     """decision_interval_s: 0.03 trains on a 30 ms control interval; the shipped agent on the 10 ms env asks its
     policy every third step and holds the action, which replays the training stack's actions and its physics
     (speed and creeps equal after each decision) with the feature filter stepping once a decision."""
-    from agents.rl import HeldAgent
-    from agents.training import check_decision_interval
+    from agents.rl.actions import HeldAgent
+    from agents.rl.recipe import check_decision_interval
 
     out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
                          "--set", "protocol=null", "--set", "decision_interval_s=0.03",
@@ -301,9 +264,9 @@ def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decis
         agent.bind(gym.make("HSBrakeFast-v0", control_interval_s=0.02))
     with pytest.raises(ValueError, match="decision_interval_s = 0"):
         check_decision_interval({"decision_interval_s": 0})
-    with pytest.raises(ValueError, match="for torque policies without memory, not action 'creep_target'"):
+    with pytest.raises(ValueError, match="for torque policies, not action 'creep_target'"):
         check_decision_interval({"decision_interval_s": 0.03, "action": "creep_target"})
-    from agents.training import make_training_env
+    from agents.rl.recipe import make_training_env
 
     with pytest.raises(ValueError, match="contradicts decision_interval_s"):
         make_training_env("HSBrakeFast-v0", {"decision_interval_s": 0.03, "env_kwargs": {"control_interval_s": 0.02}},
@@ -397,7 +360,7 @@ def test_time_objective_scores_the_braking_time_at_every_speed_and_charges_a_loc
 
 
 def test_training_config_maps_to_the_env_reward_options():
-    from agents.training import training_env_kwargs
+    from agents.rl.recipe import training_env_kwargs
 
     kw = training_env_kwargs({"env_kwargs": {"rail": ["dry"]}, "shaping": {"deceleration_mps2": 2.5},
                               "terminate_on_lock": 0.3})
@@ -413,26 +376,6 @@ def test_training_config_maps_to_the_env_reward_options():
                              "shaping": {"deceleration_mps2": 2.5, "objective": "time"}})
     with pytest.raises(ValueError, match="unknown keys"):
         training_env_kwargs({"shaping": {"deceleration": 2.5}})
-
-
-def test_behaviour_cloning_warm_start_end_to_end(tmp_path):
-    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "pretrain={demonstrator: slip-pi, episodes: 2, epochs: 2, log_std: -3.0}",
-                         "--set", "env_kwargs={initial_speed_mps: 30.0}")
-    assert "warm start:" in stdout
-    info = json.loads((out / "pretrain.json").read_text())
-    assert info["demonstrator"] == "slip-pi" and info["samples"] > 500 and info["actor_mse"] < 0.05
-
-
-def test_the_imitation_policy_loads_and_brakes_without_locking():
-    from agents.registry import IMITATION_POLICY, make_agent
-
-    assert (IMITATION_POLICY / "model.zip").exists() and (IMITATION_POLICY / "vecnormalize.pkl").exists()
-    env = gym.make("HSBrakeFast-v0")
-    r = run_episode(env, make_agent("ppo-imitation"), seed=0)
-    opt = run_episode(env, OptimalConstantTorque(), seed=0)
-    assert r.stopped and max(r.locked_duration_s) == 0.0
-    assert r.braking_distance_m < 0.9 * opt.braking_distance_m
 
 
 def test_seeds_side_by_side_with_the_protocol_then_aggregate(tmp_path):
@@ -451,14 +394,14 @@ def test_seeds_side_by_side_with_the_protocol_then_aggregate(tmp_path):
         assert val["timesteps"][0] == 128 and val["best"]["timesteps"] in val["timesteps"]
         assert len(test["scenarios"]) == 2 and (run / test["checkpoint"]).exists()
         assert yaml.safe_load((run / "config.yml").read_text())["seed"] == s
-    agg = subprocess.run([sys.executable, "-m", "agents.aggregate", f"tiny={out}/seed_*", "--out", str(tmp_path / "agg"),
+    agg = subprocess.run([sys.executable, "-m", "agents.protocol.aggregate", f"tiny={out}/seed_*", "--out", str(tmp_path / "agg"),
                           "--reps", "200"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert agg.returncode == 0 and "tiny" in agg.stdout
 
 
 def test_every_registered_id_has_hyperparameters_for_both_algorithms():
     sys.path.insert(0, str(ROOT))
-    import train
+    from agents.training import experiment as train
 
     for env_id in ("HSBrake-v0", "HSBrakeRandom-v0", "HSBrakeFast-v0"):
         for algo in ("ppo", "sac"):
@@ -467,7 +410,7 @@ def test_every_registered_id_has_hyperparameters_for_both_algorithms():
 
 
 def test_creep_targets_at_two_percent_are_exactly_slip_pi():
-    from agents.creep_control import CreepTargetAgent
+    from agents.rl.actions import CreepTargetAgent
 
     class Fixed:                                  # a "policy" that always asks for 2 % on every wheel
         name = "fixed"
@@ -489,8 +432,8 @@ def test_learned_recipe_trains_end_to_end_and_reloads_as_a_torque_agent(tmp_path
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "checkpoint_freq=256")
     assert "trained learned" in stdout
-    from agents.creep_control import CreepTargetAgent
-    from agents.rl import load
+    from agents.rl.actions import CreepTargetAgent
+    from agents.rl.loading import load
 
     agent = load(out)
     assert isinstance(agent, CreepTargetAgent)
@@ -502,29 +445,32 @@ def test_learned_recipe_trains_end_to_end_and_reloads_as_a_torque_agent(tmp_path
 
 
 def test_the_shipped_learned_agent_loads_by_name_and_speaks_torques():
-    from agents.registry import learned_checkpoint, make_agent
+    from agents.registry import make_agent, shipped_agents
 
-    assert learned_checkpoint().exists()
+    assert shipped_agents()["learned"].model_path.exists()
     env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0)
     r = run_episode(env, make_agent("learned"), seed=0)
     assert r.agent == "learned" and r.stopped and max(r.locked_duration_s) == 0.0
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac"])
-def test_the_shipped_reward_only_agents_are_the_validation_choice_and_speak_torques(name):
-    """ppo and sac: the committed seeds' best validation checkpoint, on the torques, through the protocol."""
-    from agents.registry import SHIPPED_RUNS, best_checkpoint, make_agent
+@pytest.mark.parametrize("name", ["ppo", "sac", "learned"])
+def test_the_manifest_names_each_agents_best_validation_seed_and_its_chosen_checkpoint(name):
+    """The manifest's shipped seed is the best of its seeds on validation (the test set plays no part), its
+    checkpoint is that seed's validation choice, and the name loads it and speaks torques."""
+    from agents.registry import make_agent, shipped_agents
 
-    runs = sorted(SHIPPED_RUNS[name].glob("seed_*"))
-    assert len(runs) >= 3
-    for run in runs:
+    entry = shipped_agents()[name]
+    assert len(entry.seeds) >= 3
+    scores = {}
+    for seed, run in zip(entry.seeds, entry.seed_folders):
         cfg = yaml.safe_load((run / "config.yml").read_text())
-        assert cfg["algo"] == name and "pretrain" not in cfg["hyperparameters"]
-        assert cfg["hyperparameters"]["action"] == "torque" and (run / "test.json").exists()
-    chosen = best_checkpoint(SHIPPED_RUNS[name])
-    scores = [json.loads((r / "eval" / "validation.json").read_text())["best"]["mean_over_limit_pct"] for r in runs]
-    assert json.loads((chosen.parent / "validation.json").read_text())["best"]["mean_over_limit_pct"] == min(
-        s for s in scores if s is not None)
+        assert cfg["algo"] == name and (run / "test.json").exists()
+        best = json.loads((run / "eval" / "validation.json").read_text())["best"]
+        assert (run / "eval" / best["model"]).exists()
+        scores[seed] = best["mean_over_limit_pct"]
+    assert scores[entry.shipped] == min(v for v in scores.values() if v is not None)
+    best = json.loads((ROOT / "agents" / "policies" / entry.shipped / "eval" / "validation.json").read_text())["best"]
+    assert entry.checkpoint == f"eval/{best['model']}"
     agent = make_agent(name)
     env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0)
     obs, _ = env.reset(seed=0)
@@ -534,71 +480,69 @@ def test_the_shipped_reward_only_agents_are_the_validation_choice_and_speak_torq
 
 @pytest.mark.parametrize("name", ["ppo", "sac", "learned"])
 def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
-    """The committed run folders are the recipe of agents/hyperparams.yml, key for key (the README's training
-    command retrains them), and the seeds of one agent share one budget."""
-    from agents.registry import SHIPPED_RUNS
+    """The committed run folders are the recipe of agents/rl/hyperparams.yml, key for key (the README's training
+    command retrains them), the seeds of one agent share one budget, and each keeps only what a reader needs:
+    config, a portable command, a commit, the validation curve, the test score and the chosen checkpoint."""
+    from agents.registry import shipped_agents
 
-    recipe = yaml.safe_load((ROOT / "agents" / "hyperparams.yml").read_text())["HSBrake-v0"][name]
-    configs = [yaml.safe_load((run / "config.yml").read_text()) for run in sorted(SHIPPED_RUNS[name].glob("seed_*"))]
+    entry = shipped_agents()[name]
+    recipe = yaml.safe_load((ROOT / "agents" / "rl" / "hyperparams.yml").read_text())["HSBrake-v0"][name]
+    configs = [yaml.safe_load((run / "config.yml").read_text()) for run in entry.seed_folders]
     assert configs and all(cfg["hyperparameters"] == recipe for cfg in configs)
     assert len({cfg["timesteps"] for cfg in configs}) == 1 and len({cfg["seed"] for cfg in configs}) == len(configs)
+    for run, cfg in zip(entry.seed_folders, configs):
+        command = (run / "command.txt").read_text().strip()
+        assert command.startswith("python train.py ") and "/work" not in command and " /" not in command
+        assert f"--seed {cfg['seed']}" in command and f"--algo {name}" in command
+        commit = (run / "commit.txt").read_text().strip()
+        assert len(commit) == 40 and "uncommitted" not in commit
+        best = json.loads((run / "eval" / "validation.json").read_text())["best"]["model"]
+        norm = best.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl")
+        files = {str(f.relative_to(run)) for f in run.rglob("*") if f.is_file()}
+        assert files == {"config.yml", "command.txt", "commit.txt", "test.json", "eval/validation.json",
+                         f"eval/{best}", f"eval/{norm}"}
+
+
+def test_shipped_artefacts_stay_small():
+    from agents.registry import POLICIES
+
+    size = sum(f.stat().st_size for f in POLICIES.rglob("*") if f.is_file())
+    assert size <= 8 * 2**20, f"agents/policies holds {size / 2**20:.1f} MB (at most 8 MB)"
+
+
+def test_a_shipped_agent_loads_with_the_experiments_folder_absent(tmp_path):
+    """Nothing on a shipped agent's load path imports experiments/: a copy of agents/ in a folder without
+    experiments/ loads and runs every named agent."""
+    import shutil
+
+    shutil.copytree(ROOT / "agents", tmp_path / "agents", ignore=shutil.ignore_patterns("__pycache__"))
+    code = ("import sys, gymnasium as gym, brake_env, agents\n"
+            f"assert agents.__file__.startswith({str(tmp_path)!r}), agents.__file__\n"
+            "from agents.registry import make_agent\n"
+            "env = gym.make('HSBrakeFast-v0', initial_speed_mps=30.0)\n"
+            "obs, _ = env.reset(seed=0)\n"
+            "for name in ('learned', 'ppo', 'sac', 'slip-pi'):\n"
+            "    a, _ = make_agent(name).bind(env).predict(obs)\n"
+            "    assert env.action_space.contains(a), name\n"
+            "assert not any(m.startswith('experiments') for m in sys.modules), sorted(sys.modules)\n"
+            "print('ok')\n")
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    assert not (tmp_path / "experiments").exists()
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
 
 
 def test_train_ray_connection_failure_is_one_line(monkeypatch):
     ray = pytest.importorskip("ray")
-    sys.path.insert(0, str(ROOT))
-    import train
+    from agents.training import experiment
 
     def refuse(*args, **kwargs):
         raise ConnectionError("could not reach the head\ntraceback follows")
 
     monkeypatch.setattr(ray, "init", refuse)
     with pytest.raises(SystemExit) as err:
-        train._run_on_ray([["true"]], "ray://head:10001", "1")
+        experiment._run_on_ray([["true"]], "ray://head:10001", "1")
     assert str(err.value).startswith("train.py: --ray ray://head:10001: cannot connect") and "\n" not in str(err.value)
-
-
-def test_rate_commands_integrate_the_action_within_the_torque_range():
-    from agents.torque_rate import rate_commands, rate_settings
-
-    cmd = np.array([[5e3, 5e3, 24.9e3, 100.0]])
-    env_action = rate_commands(np.array([[1.0, -0.5, 1.0, -3.0]]), cmd, 40e3, 0.01, 25e3)
-    assert np.allclose(cmd, [[5.4e3, 4.8e3, 25e3, 0.0]])            # +400, -200, capped, clipped action, floor
-    assert np.allclose(env_action, 2 * cmd / 25e3 - 1)
-    cmd = np.array([[5e3, 5e3, 5e3, 5e3]])                          # a brake valve: slow fill, fast exhaust
-    rate_commands(np.array([[1.0, 0.5, -0.5, -1.0]]), cmd, 40e3, 0.01, 25e3, release_nm_per_s=200e3)
-    assert np.allclose(cmd, [[5.4e3, 5.2e3, 4e3, 3e3]])
-    assert rate_settings({"max_nm_per_s": 1e4}).release_nm_per_s == 1e4
-    with pytest.raises(ValueError, match="release_nm_per_s = 0.0"):
-        rate_settings({"release_nm_per_s": 0})
-    with pytest.raises(ValueError, match="max_nm_per_s = -1.0"):
-        rate_settings({"max_nm_per_s": -1})
-    with pytest.raises(ValueError, match="unknown keys"):
-        rate_settings({"rate": 1})
-
-
-def test_torque_rate_recipe_reloads_as_a_torque_agent_that_replays_training_exactly(tmp_path):
-    """The shipped agent (integrator, command in the observation, features, frozen normalisation) gives,
-    on the standard env, the very torques the policy sent through the training wrapper."""
-    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "protocol=null", "--set", "pretrain=null", "--set", "action=torque_rate",
-                         "--set", "torque_rate={max_nm_per_s: 30000, release_nm_per_s: 90000, initial_torque_nm: 6000}",
-                         "--set", "policy_kwargs={log_std_init: -1.0}")
-    from agents.torque_rate import TorqueRateAgent
-
-    agent, venv, env, obs_t, obs = _replay_pair(out)
-    assert isinstance(agent, TorqueRateAgent) and (agent.rate, agent.release, agent.initial) == (30000, 90000, 6000)
-    state = None
-    for k in range(60):
-        policy_action, _ = agent.policy.model.predict(obs_t, deterministic=True)
-        action, state = agent.predict(obs, state, np.array([k == 0]))
-        obs_t, *_ = venv.step(policy_action)
-        wrapper = venv
-        while not hasattr(wrapper, "command"):
-            wrapper = wrapper.venv
-        assert np.array_equal(state[0][0], wrapper.command[0]), k
-        obs, *_ = env.step(action)
-    assert np.any(state[0] != 6000)
 
 
 def _braking_observation(env):
@@ -609,76 +553,8 @@ def _braking_observation(env):
     return obs
 
 
-def test_wheel_shared_policy_acts_per_wheel_and_reloads_identically(tmp_path):
-    """Each wheel's action depends on its own inputs and the train's only; a saved model gives the same actions."""
-    import torch
-
-    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "protocol=null", "--set", "policy=WheelSharedPolicy",
-                         "--set", "policy_kwargs={hidden: 8, critic_arch: [16], log_std_init: -1.0}")
-    from agents.rl import load
-    from agents.wheel_policy import WheelSharedPolicy
-
-    agent = load(out)
-    policy = agent.model.policy
-    assert isinstance(policy, WheelSharedPolicy)
-    env = gym.make("HSBrakeFast-v0")
-    agent.bind(env)
-    obs = _braking_observation(env)
-    x = torch.as_tensor(agent.transform(obs)[0][None])
-    with torch.no_grad():
-        base = policy.get_distribution(x).distribution.mean
-        st = env.unwrapped.observation_structure
-        bumped = x.clone()
-        bumped[0, st["contact_force"].start + 2] += 1.0              # wheel 3's contact force only
-        moved = policy.get_distribution(bumped).distribution.mean
-    changed = (moved - base).abs()[0] > 1e-7
-    assert changed.tolist() == [False, False, True, False]
-    assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
-
-
-def test_wheel_shared_policy_sees_each_wheels_filtered_copies_too(tmp_path):
-    """With a feature filter, each wheel's network gets its own parts of every filtered copy (named
-    ``part@tau`` in the training stack's layout), and still nothing of the other wheels'."""
-    import torch
-
-    from agents.vec_env import filtered_structure
-    from agents.features import FeatureFilter
-
-    layout = {"wheel_speed": slice(0, 4), "train_speed": slice(4, 5), "torque": slice(5, 9)}
-    st = filtered_structure(layout, FeatureFilter({"time_constant_s": [0.05, 0.5], "drop_raw": ["torque"]}, 0.01,
-                                                  layout), 9)
-    assert st == {"wheel_speed": slice(0, 4), "train_speed": slice(4, 5),
-                  "wheel_speed@0.05": slice(5, 9), "train_speed@0.05": slice(9, 10), "torque@0.05": slice(10, 14),
-                  "wheel_speed@0.5": slice(14, 18), "train_speed@0.5": slice(18, 19), "torque@0.5": slice(19, 23)}
-    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "protocol=null", "--set", "policy=WheelSharedPolicy",
-                         "--set", "feature_filter={time_constant_s: [0.05, 0.5]}",
-                         "--set", "policy_kwargs={hidden: 8, critic_arch: [16], log_std_init: -1.0}")
-    from agents.rl import load
-
-    agent = load(out)
-    policy = agent.model.policy
-    # wheel speed, contact force, torque, creep: raw and two filtered copies; train speed, deceleration: the same
-    assert len(policy._layout[0]) == 12 and len(policy._layout[1]) == 6
-    env = gym.make("HSBrakeFast-v0")
-    agent.bind(env)
-    obs = _braking_observation(env)
-    x = torch.as_tensor(agent.transform(obs)[0][None])
-    n = x.shape[1] // 3                                             # raw inputs, then the two copies
-    force = env.unwrapped.observation_structure["contact_force"]
-    with torch.no_grad():
-        base = policy.get_distribution(x).distribution.mean
-        bumped = x.clone()
-        bumped[0, 2 * n + force.start + 2] += 1.0                    # wheel 3's slow-filtered contact force only
-        moved = policy.get_distribution(bumped).distribution.mean
-    assert ((moved - base).abs()[0] > 1e-7).tolist() == [False, False, True, False]
-    agent2 = load(out).bind(env)
-    assert np.array_equal(agent.predict(obs, None, np.array([True]))[0], agent2.predict(obs, None, np.array([True]))[0])
-
-
 def test_protocol_callback_of_a_resumed_run_continues_its_validation_curve(tmp_path):
-    from agents.protocol import ProtocolCallback
+    from agents.protocol.validation import ProtocolCallback
 
     (tmp_path / "eval").mkdir()
     saved = {"timesteps": [100, 200], "scenarios": ["a"], "over_limit_pct": [[50.0], [None]],
@@ -703,12 +579,12 @@ class _SavingModel:
 
 def test_protocol_callback_keeps_only_the_best_and_the_latest_checkpoint(tmp_path, monkeypatch):
     """Whatever the order of the validation scores, the eval folder ends with the best and the latest."""
-    import agents.protocol as protocol
-    import agents.rl
+    import agents.protocol.validation as protocol
+    import agents.rl.loading
 
     scores = iter([5.0, 11.0, 7.0, 3.0, 4.0, 2.0, 6.0, 8.0])
 
-    monkeypatch.setattr(agents.rl, "load", lambda path: None)
+    monkeypatch.setattr(agents.rl.loading, "load", lambda path: None)
     monkeypatch.setattr(protocol, "evaluate_cases",
                         lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[next(scores)]]})
     cb = protocol.ProtocolCallback(tmp_path, 100)
@@ -730,10 +606,10 @@ def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_re
     import torch
     from stable_baselines3.common.utils import set_random_seed
 
-    import agents.protocol as protocol
-    import agents.rl
+    import agents.protocol.validation as protocol
+    import agents.rl.loading
 
-    monkeypatch.setattr(agents.rl, "load", lambda path: set_random_seed(3))      # what PPO.load does
+    monkeypatch.setattr(agents.rl.loading, "load", lambda path: set_random_seed(3))      # what PPO.load does
     monkeypatch.setattr(protocol, "evaluate_cases",
                         lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[1.0]]})
 
@@ -758,7 +634,7 @@ def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_re
 
 
 def test_protocol_scores_a_sliding_stop_as_failed():
-    from agents.protocol import evaluate_cases
+    from agents.protocol.validation import evaluate_cases
 
     cases = [{"initial_speed_mps": 30.0, "rail": "dry", "seed": 5}]
     res = evaluate_cases(ConstantTorque(25e3), cases, env_id="HSBrakeFast-v0")         # locks every wheel
@@ -772,104 +648,12 @@ def _wheel_info(rng, locked=(False, False, False, False), creep=(0.02, 0.03, 0.1
             "adhesion_force_n": rng.uniform(1e4, 3e4, 4)}
 
 
-def test_wheel_rewards_split_the_env_reward_and_pay_each_wheel_for_its_own_force():
-    """The four shares sum to the step reward exactly; a wheel's own lock and creep terms are its own; with
-    the shaping on, a wheel with more adhesion force gets more, by the shaping's deceleration term."""
-    from agents.wheel_agents import wheel_rewards
-
-    rng = np.random.default_rng(0)
-    w = {"distance": 1.0, "lock": 1.0, "creep": 1.0, "torque_rate": 0.0}
-    for locked in [(False,) * 4, (False, True, False, False)]:
-        info = _wheel_info(rng, locked)
-        r = wheel_rewards(-0.0123, info, 0.01, w, 0.1, 2.5, 1000.0)
-        assert r.shape == (4,) and abs(r.sum() - -0.0123) < 1e-15
-    # equal forces, no penalties: equal shares whatever the shaping
-    info = _wheel_info(rng, creep=(0.02,) * 4)
-    info["adhesion_force_n"] = np.full(4, 2e4)
-    assert np.allclose(wheel_rewards(-0.02, info, 0.01, w, 0.1, 2.5, 1000.0), -0.005, rtol=0, atol=1e-15)
-    # wheel 2 locked: it alone carries its lock term (1 per wheel-second)
-    info["locked"] = np.array([False, False, True, False])
-    r = wheel_rewards(-0.02 - 0.01, info, 0.01, w, 0.1, 2.5, 1000.0)
-    assert np.allclose(r, [-0.005, -0.005, -0.015, -0.005], rtol=0, atol=1e-15)
-    # one wheel brakes harder: its extra share is G (F_i / sum F - 1/4), G = v dt a / (a_ref d_scale)
-    info = _wheel_info(rng, creep=(0.02,) * 4)
-    info["adhesion_force_n"] = np.array([3e4, 1e4, 2e4, 2e4])
-    r = wheel_rewards(0.0, info, 0.01, w, 0.1, 2.5, 1000.0)
-    g = 60.0 * 0.01 * 3.1 / (2.5 * 1000.0)
-    assert np.allclose(r, g * (np.array([3, 1, 2, 2]) / 8 - 0.25), rtol=0, atol=1e-15)
-    # without shaping (an evaluation env), equal shares of the rest
-    assert np.allclose(wheel_rewards(-0.02, info, 0.01, w, 0.1, 0.0, 1000.0), -0.005, rtol=0, atol=1e-15)
-
-
-def test_wheel_agents_wrap_a_batched_env_into_four_agents_per_env():
-    """Agent 4 j + i sees wheel i of env j (its own parts, the train's, its position), steps the inner env
-    with the four agents' actions stacked, and the four rewards sum to the env's reward."""
-    from agents.training import make_training_env
-    from agents.vec_env import observation_structure
-    from agents.wheel_agents import VecWheelAgents, wheel_observations
-
-    cfg = {"features": "creep", "n_envs": 2, "shaping": {"deceleration_mps2": 2.5},
-           "env_kwargs": {"initial_speed_mps": 20.0}}
-    inner = make_training_env("HSBrakeFast-v0", cfg, seed=3, training=True)
-    twin = make_training_env("HSBrakeFast-v0", cfg, seed=3, training=True)
-    venv = VecWheelAgents(twin, observation_structure(twin))
-    st = observation_structure(inner)
-    assert venv.num_envs == 8 and venv.action_space.shape == (1,) and venv.observation_space.shape == (10,)
-    obs_inner, obs = inner.reset(), venv.reset()
-    assert np.array_equal(obs, wheel_observations(obs_inner, st).reshape(8, 10))
-    assert obs[5, 3] == obs_inner[1, st["creep_estimate"]][1]          # agent 5 = env 1, wheel 1: its creep
-    assert np.array_equal(obs[5, 6:], [0, 1, 0, 0])
-    actions = np.array([-0.2, -0.4, -0.6, -0.8], dtype=np.float32)
-    ended = False
-    for _ in range(2000):
-        o_in, r_in, d_in, _ = inner.step(np.tile(actions, (2, 1)))
-        o, r, d, infos = venv.step(np.tile(actions, 2)[:, None])
-        assert np.array_equal(o, wheel_observations(o_in, st).reshape(8, 10))
-        assert np.allclose(r.reshape(2, 4).sum(axis=1), r_in, rtol=1e-5, atol=1e-9)
-        assert np.array_equal(d, np.repeat(d_in, 4))
-        if d_in.any():
-            j = int(np.flatnonzero(d_in)[0])
-            assert infos[4 * j + 2]["terminal_observation"].shape == (10,)
-            ended = True
-            break
-    assert ended, "a 20 m/s stop ends within 20 s"
-    assert venv.get_attr("control_interval_s", [7]) == inner.get_attr("control_interval_s", [1])
-
-
-def test_wheel_agent_recipe_acts_per_wheel_and_reloads_identically(tmp_path):
-    """A learned run with one agent per wheel reloads as a torque agent; each wheel's target depends on its
-    own inputs and the train's only, and a reloaded model gives the same actions."""
-    out, stdout = _train(tmp_path, "learned", 1024, "--set", "n_steps=64", "--set", "batch_size=64",
-                         "--set", "n_envs=2", "--set", "protocol=null", "--set", "wheel_agents=true",
-                         "--set", "shared_action=false", "--set", "feature_filter=null")
-    assert "trained learned" in stdout
-    from agents.creep_control import CreepTargetAgent
-    from agents.rl import load
-
-    agent = load(out)
-    assert isinstance(agent, CreepTargetAgent) and agent.policy.wheel_agents
-    env = gym.make("HSBrakeFast-v0")
-    agent.bind(env)
-    obs = _braking_observation(env)
-    base, _ = agent.policy.predict(obs)
-    bumped = obs.copy()
-    bumped[env.unwrapped.observation_structure["contact_force"].start + 2] *= 1.5     # wheel 3's contact force
-    moved, _ = agent.policy.predict(bumped)
-    assert base.shape == (4,) and (np.abs(moved - base) > 1e-7).tolist() == [False, False, True, False]
-    batch, _ = agent.policy.predict(np.stack([obs, bumped]))
-    # a batch goes through other BLAS kernels than one row: equal to float32 rounding, not bit for bit
-    np.testing.assert_allclose(batch, np.stack([base, moved]), rtol=1e-6, atol=1e-6)
-    a1, _ = agent.predict(obs)
-    a2, _ = load(out).bind(env).predict(obs)
-    assert a1.shape == (4,) and np.array_equal(a1, a2) and env.action_space.contains(a1)
-
-
 def test_shared_action_recipe_gives_every_wheel_one_target_and_reloads_identically(tmp_path):
-    """shared_action: the policy's one output is every wheel's creep target; with wheel_agents it is refused."""
+    """shared_action: the policy's one output is every wheel's creep target."""
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "shared_action=true")
     assert "trained learned" in stdout
-    from agents.rl import load
+    from agents.rl.loading import load
 
     agent = load(out)
     assert agent.policy.model.action_space.shape == (1,)
@@ -882,17 +666,12 @@ def test_shared_action_recipe_gives_every_wheel_one_target_and_reloads_identical
     assert batch.shape == (2, 4)
     np.testing.assert_allclose(batch[1], targets, rtol=1e-6, atol=1e-6)   # batch vs row: float32 rounding
     assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
-    from agents.training import make_training_env
-
-    with pytest.raises(ValueError, match="exclude each other"):
-        make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True, "shared_action": True,
-                                             "shaping": {"deceleration_mps2": 2.5}}, seed=0, training=True)
 
 
 def test_linear_schedules_in_the_rl_zoo_notation():
     import pickle
 
-    from agents.training import LinearSchedule, schedule_from
+    from agents.rl.recipe import LinearSchedule, schedule_from
 
     lr = schedule_from("learning_rate", "lin_3e-4")
     assert isinstance(lr, LinearSchedule) and lr(1.0) == 3e-4 and lr(0.5) == 1.5e-4 and lr(0.0) == 0.0
@@ -904,7 +683,7 @@ def test_linear_schedules_in_the_rl_zoo_notation():
 
 
 def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
-    from agents.features import FeatureFilter
+    from agents.rl.features import FeatureFilter
 
     filt = FeatureFilter({"time_constant_s": 0.05}, dt=0.01)
     alpha = 1.0 - np.exp(-0.2)
@@ -926,7 +705,7 @@ def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
     with pytest.raises(ValueError, match="drop_raw"):
         FeatureFilter({"time_constant_s": 0.05, "drop_raw": ["c"]}, dt=0.01, structure=layout)
     # drop: neither raw nor filtered; the state still filters every input
-    from agents.vec_env import filtered_structure
+    from agents.rl.sb3_vec_env import filtered_structure
 
     x = np.array([[1.0, 2.0, 3.0]], np.float32)
     gone = FeatureFilter({"time_constant_s": [0.05, 0.5], "drop": ["a"]}, dt=0.01, structure=layout)
@@ -953,7 +732,7 @@ def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():
 
 
 def test_feature_filter_with_several_time_constants_keeps_one_low_pass_copy_each():
-    from agents.features import FeatureFilter
+    from agents.rl.features import FeatureFilter
 
     filt = FeatureFilter({"time_constant_s": [0.05, 0.5]}, dt=0.01)
     fast, slow = 1.0 - np.exp(-0.2), 1.0 - np.exp(-0.02)
@@ -982,8 +761,8 @@ def test_feature_filter_with_several_time_constants_keeps_one_low_pass_copy_each
 
 
 def test_creep_saturation_spreads_the_creeps_that_matter_and_keeps_a_lock_next_to_a_slip():
-    from agents.features import check_saturation, creep_features
-    from agents.training import make_training_env
+    from agents.rl.features import check_saturation, creep_features
+    from agents.rl.recipe import make_training_env
 
     layout = {"train_speed": slice(0, 1), "wheel_speed": slice(1, 5)}
     creep = np.array([0.0, 0.01, 0.1, 1.0])
@@ -1003,9 +782,9 @@ def test_creep_saturation_spreads_the_creeps_that_matter_and_keeps_a_lock_next_t
 def test_creep_floor_shows_a_wheel_stopping_just_before_the_train():
     """creep_floor_mps sets the denominator's floor: at 0.3 m/s a wheel slipping at 2.6 cm/s is at 8.7 %
     creep, which the default 1 m/s floor reads as 2.6 % (the slip velocity over 1 m/s)."""
-    from agents.features import check_floor, creep_features
-    from agents.training import make_training_env
-    from agents.vec_env import VecCreepFeatures
+    from agents.rl.features import check_floor, creep_features
+    from agents.rl.recipe import make_training_env
+    from agents.rl.sb3_vec_env import VecCreepFeatures
 
     layout = {"train_speed": slice(0, 1), "wheel_speed": slice(1, 5)}
     v, slip = 0.3, np.array([0.0, 0.026, 0.1, 0.3])                    # m/s
@@ -1028,44 +807,14 @@ def test_creep_floor_shows_a_wheel_stopping_just_before_the_train():
     assert creep_layer.floor_mps == 0.1
 
 
-def test_adhesion_estimate_is_the_friction_a_settled_wheel_uses():
-    """On a braking wheel in steady rolling, torque over contact force is mu = F / Q times Rw Q0 / max_torque."""
-    from agents.features import adhesion_features, policy_features
-
-    env = gym.make("HSBrakeFast-v0", rail="wet", initial_speed_mps=60.0)
-    obs, _ = env.reset(seed=0)
-    u = env.unwrapped
-    action = u.torque_to_action(np.full(4, 5e3))
-    for _ in range(150):                                    # 1.5 s: the actuator and the wheels' spin settle
-        obs, _, _, _, info = env.step(action)
-    est = adhesion_features(obs[None], u.observation_structure)[0]
-    from brake_env.params import TrainParams
-
-    rw, jw = u.wheel_radius_m, TrainParams().Jw
-    torque = info["adhesion_force_n"] * rw + jw * info["deceleration_mps2"] / rw   # the wheel's spin balance
-    assert np.allclose(est, torque / info["contact_force_n"] * u.static_load_n / u.max_torque_nm, rtol=0.005)
-    mu = info["adhesion_force_n"] / info["contact_force_n"]
-    assert np.allclose(est, mu * rw * u.static_load_n / u.max_torque_nm, rtol=0.1)   # mu, up to the spin's 6 %
-    both = policy_features(obs[None], u.observation_structure, u.wheel_radius_m, adhesion=True)
-    assert both.shape == (1, 8) and both.dtype == np.float32 and np.allclose(both[0, 4:], est)
-    unloaded = obs.copy()
-    unloaded[u.observation_structure["contact_force"]] = 0.0      # a wheel out of contact: bounded, not inf
-    assert np.all(adhesion_features(unloaded, u.observation_structure) <= 4.0)
-    from agents.features import check_adhesion
-
-    with pytest.raises(ValueError, match="adhesion_estimate"):
-        check_adhesion("yes")
-
-
 def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path):
-    """The shipped agent saturates the creep features, adds the adhesion estimates and filters them (two
-    time constants) in its predict state exactly as VecCreepFeatures and VecFeatureFilter did in training."""
+    """The shipped agent saturates the creep features and filters them (two time constants) in its predict
+    state exactly as VecCreepFeatures and VecFeatureFilter did in training."""
     out, stdout = _train(tmp_path, "learned", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
-                         "--set", "adhesion_estimate=true", "--set", "feature_filter={time_constant_s: [0.05, 0.5]}",
-                         "--set", "creep_floor_mps=0.1", "--set", "creep_wide_saturation=0.2")
+                         "--set", "feature_filter={time_constant_s: [0.05, 0.5]}", "--set", "creep_floor_mps=0.1")
     assert "trained learned" in stdout
-    from agents.training import make_training_env
+    from agents.rl.recipe import make_training_env
 
     agent, venv, env, obs_t, obs = _replay_pair(out)
     assert agent.policy.creep_floor_mps == 0.1          # the reloaded agent reads the run's floor
@@ -1077,128 +826,8 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
         action, state = agent.predict(obs, state, np.array([k == 0]))
         obs_t, *_ = venv.step(policy_action)
         obs, *_ = env.step(action)
-    assert agent.policy.creep_wide == 0.2
-    # the 14 observations, 4 creep, 4 adhesion, 4 wide creeps, filtered at 50 ms and at 0.5 s
-    assert state[1].shape == (1, 52) and agent.policy.filter.time_constants_s == (0.05, 0.5)
-    with pytest.raises(ValueError, match="keep_raw"):
-        make_training_env("HSBrakeFast-v0", {"features": "creep", "wheel_agents": True,
-                                             "feature_filter": {"time_constant_s": 0.05, "keep_raw": False}},
-                          seed=0, training=True)
-
-
-def test_wheel_agents_with_a_feature_filter_replay_the_training_stack(tmp_path):
-    """One agent per wheel over the filtered input: each wheel agent sees its own parts of the raw input and
-    of the filtered copy; the shipped agent filters per env, then splits, exactly as VecFeatureFilter and
-    VecWheelAgents do in training, and its four actions are the training stack's four agents' actions."""
-    out, stdout = _train(tmp_path, "ppo", 1024, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "protocol=null", "--set", "wheel_agents=true",
-                         "--set", "feature_filter={time_constant_s: 0.05}")
-    assert "trained ppo" in stdout
-    agent, venv, env, obs_t, obs = _replay_pair(out)
-    # per wheel agent: its 4 parts and the train's 2, raw and filtered, and the one-hot of its position
-    assert venv.num_envs == 4 and obs_t.shape == (4, 2 * 4 + 2 * 2 + 4)
-    state = None
-    for k in range(40):
-        x, _ = agent.transform(obs, state, np.array([k == 0]))
-        assert np.allclose(x, obs_t, atol=1e-5), k
-        policy_action, _ = agent.model.predict(obs_t, deterministic=True)
-        action, state = agent.predict(obs, state, np.array([k == 0]))
-        assert np.allclose(action, policy_action[:, 0], atol=1e-6), k
-        obs_t, *_ = venv.step(policy_action)
-        obs, *_ = env.step(action)
-    assert state.shape == (1, 18)                          # the filter runs per env, before the split
-
-
-def test_recurrent_ppo_recipe_reloads_and_replays_the_training_stack_with_its_lstm_state(tmp_path):
-    """policy: MlpLstmPolicy trains sb3-contrib's RecurrentPPO; the shipped agent carries the LSTM state (and
-    the feature filter's) in its predict state, restarts it at episode_start, and replays the training stack's
-    actions; a reloaded agent gives the same actions, and the state matters (a fresh state acts differently)."""
-    pytest.importorskip("sb3_contrib")
-    out, stdout = _train(tmp_path, "ppo", 512, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "policy=MlpLstmPolicy", "--set", "protocol=null",
-                         "--set", "policy_kwargs={net_arch: [16], lstm_hidden_size: 8, log_std_init: -1.0}",
-                         "--set", "feature_filter={time_constant_s: 0.05}")
-    assert "trained ppo" in stdout
-    from sb3_contrib import RecurrentPPO
-
-    from agents.rl import load
-
-    agent, venv, env, obs_t, obs = _replay_pair(out)
-    assert isinstance(agent.model, RecurrentPPO) and agent.recurrent
-    twin = load(out).bind(env)
-    state = twin_state = lstm_t = None
-    actions = []
-    for k in range(30):
-        start = np.array([k == 0])
-        policy_action, lstm_t = agent.model.predict(obs_t, lstm_t, start, deterministic=True)
-        action, state = agent.predict(obs, state, start)
-        twin_action, twin_state = twin.predict(obs, twin_state, start)
-        assert np.array_equal(action, twin_action), k
-        assert np.allclose(action, np.clip(policy_action[0], -1, 1), atol=1e-5), k
-        actions.append(action)
-        obs_t, *_ = venv.step(policy_action)
-        obs, *_ = env.step(action)
-    filt, lstm = state
-    assert filt.shape[0] == 1 and lstm[0].shape == (1, 1, 8)
-    fresh, _ = agent.predict(obs, None, np.array([True]))
-    carried, _ = agent.predict(obs, state, np.array([False]))
-    assert not np.array_equal(fresh, carried)
-
-
-def test_exploration_decay_lowers_the_log_std_linearly_over_the_run():
-    """log_std_decay: d lowers the learned log std by d * t / T at each rollout start, on top of the gradient
-    (here none: learning rate 0), and the gSDE exploration matrix is drawn from the lowered std."""
-    import torch
-    from stable_baselines3 import PPO
-
-    from agents.training import ExplorationDecay, check_log_std_decay, make_training_env
-
-    env = make_training_env("HSBrakeFast-v0", {"features": "creep", "n_envs": 2}, 0, training=True)
-    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, learning_rate=0.0, use_sde=True,
-                policy_kwargs={"log_std_init": -2.0, "net_arch": [8]}, seed=0, device="cpu")
-    before = model.policy.log_std.detach().clone()
-    model.learn(512, callback=ExplorationDecay(1.0, 512))
-    shift = (model.policy.log_std.detach() - before).numpy()
-    assert np.allclose(shift, -1.0 * 384 / 512, atol=1e-6)          # the last rollout starts at 384 of 512 steps
-    assert torch.allclose(model.policy.action_dist.exploration_mat.std(), torch.exp(model.policy.log_std).mean(),
-                          rtol=0.5)
-    assert check_log_std_decay(None) is None and check_log_std_decay(1.5) == 1.5
-    assert check_log_std_decay(-0.5) == -0.5
-    for bad in (0, -6.0, 6.0, True, "1"):
-        with pytest.raises(ValueError, match="log_std_decay"):
-            check_log_std_decay(bad)
-
-
-def test_wide_creep_features_resolve_the_sliding_creeps_the_narrow_saturation_squeezes():
-    """creep_wide_saturation appends the creeps through c / (|c| + w) after the other features: at w = 0.2,
-    10 % and 40 % creep read 0.33 and 0.67, where the 2 % saturation reads 0.83 and 0.95."""
-    from agents.features import check_saturation, policy_features, with_creep_estimate
-    from agents.training import make_training_env
-
-    layout = {"train_speed": slice(0, 1), "wheel_speed": slice(1, 5)}
-    creep = np.array([0.0, 0.02, 0.10, 0.40])
-    obs = np.concatenate([[50.0], 50.0 * (1 - creep)])[None] / 100.0
-    feats = policy_features(obs, layout, 0.46, saturation=0.02, wide=0.2)
-    assert feats.shape == (1, 8)
-    assert np.allclose(feats[0, :4], creep / (creep + 0.02), atol=1e-6)
-    assert np.allclose(feats[0, 4:], creep / (creep + 0.2), atol=1e-6)
-    assert with_creep_estimate(layout, 5, adhesion=True, wide=True)["creep_wide"] == slice(13, 17)
-    assert check_saturation(None, "creep_wide_saturation") is None
-    with pytest.raises(ValueError, match="creep_wide_saturation"):
-        check_saturation(2.0, "creep_wide_saturation")
-    with pytest.raises(ValueError, match="creep_wide_saturation"):
-        make_training_env("HSBrakeFast-v0", {"creep_wide_saturation": 0.2}, seed=0, training=True)
-    venv = make_training_env("HSBrakeFast-v0", {"features": "creep", "creep_saturation": 0.02,
-                                                "creep_wide_saturation": 0.2, "n_envs": 1}, seed=0, training=True)
-    from agents.vec_env import VecCreepFeatures
-
-    layer = venv
-    while not isinstance(layer, VecCreepFeatures):
-        layer = layer.venv
-    assert layer.wide == 0.2
-    assert layer.observation_space.shape[0] == layer.venv.observation_space.shape[0] + 8
-    assert layer.structure["creep_wide"] == slice(layer.venv.observation_space.shape[0] + 4,
-                                                  layer.venv.observation_space.shape[0] + 8)
+    # the 14 observations and 4 creeps, filtered at 50 ms and at 0.5 s
+    assert state[1].shape == (1, 36) and agent.policy.filter.time_constants_s == (0.05, 0.5)
 
 
 def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
@@ -1209,7 +838,8 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     import torch
     from stable_baselines3 import SAC
 
-    from agents.rl import HeldAgent, load
+    from agents.rl.actions import HeldAgent
+    from agents.rl.loading import load
 
     out = tmp_path / "sac"
     cmd = [sys.executable, "train.py", "--algo", "sac", "--env", "HSBrake-v0", "--timesteps", "512", "--seed", "0",
@@ -1223,7 +853,7 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert hyper["target_entropy"] == -4.0 and hyper["normalize"]["gamma"] == 0.96
     assert hyper["env_kwargs"]["lock_termination_deceleration_mps2"] == 2.5 and hyper["terminate_on_lock"] == 0.3
     assert hyper["shaping"] == {"deceleration_mps2": 2.5, "objective": "time"} and hyper["gradient_steps"] == 8
-    from agents.training import make_training_env
+    from agents.rl.recipe import make_training_env
 
     venv = make_training_env("HSBrake-v0", hyper, 0, training=True, n_envs=1)
     assert venv.get_attr("lock_termination_deceleration_mps2") == [2.5] and venv.get_attr("terminate_on_lock") == [True]
@@ -1263,7 +893,7 @@ def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert hyper["creep_floor_mps"] == 0.1 and hyper["protocol"]["restore_rng"] is True
     val = json.loads((out / "eval" / "validation.json").read_text())
     assert val["timesteps"][:2] == [256, 512] and val["best"] is not None
-    from agents.rl import load
+    from agents.rl.loading import load
 
     agent = load(out / "eval" / val["best"]["model"])
     env = gym.make("HSBrake-v0")
@@ -1275,59 +905,16 @@ def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     assert [m.out_features for m in policy.mlp_extractor.value_net if hasattr(m, "out_features")] == [256, 256]
 
 
-def test_bound_loss_pulls_the_action_mean_back_inside_the_bounds_and_reloads(tmp_path):
-    """bound_loss charges relu(|mu| - 1)^2 (closed form); a policy whose mean starts at +3 on every wheel is
-    pulled inside by the extra pass, where plain PPO leaves it out; the run reloads as BoundedPPO."""
-    import torch
-
-    from agents.bounded_ppo import BoundedPPO, bound_penalty, check_bound_loss
-    from agents.training import algo_class, make_training_env
-
-    mean = torch.tensor([[0.5, 1.5, -3.0, -1.0]])
-    assert torch.allclose(bound_penalty(mean, -torch.ones(4), torch.ones(4)), torch.tensor([0.25 + 4.0]))
-    assert algo_class("ppo", "MlpPolicy", None, 1.0) is BoundedPPO
-    for bad in (-1.0, float("nan"), "1", True):
-        with pytest.raises(ValueError, match="bound_loss"):
-            check_bound_loss(bad)
-    with pytest.raises(ValueError, match="bound_loss"):
-        algo_class("sac", "MlpPolicy", None, 1.0)
-    cfg = {"features": "creep", "n_envs": 2, "env_kwargs": {"initial_speed_mps": 40.0}}
-    means = {}
-    for coef in (0.0, 10.0):
-        env = make_training_env("HSBrakeFast-v0", cfg, seed=0, training=True)
-        model = BoundedPPO("MlpPolicy", env, bound_loss=coef, n_steps=64, batch_size=64, n_epochs=2, seed=0,
-                           learning_rate=1e-2, policy_kwargs={"net_arch": [16]}, device="cpu")
-        with torch.no_grad():
-            model.policy.action_net.bias.fill_(3.0)
-        model.learn(512)
-        obs = torch.as_tensor(env.reset())
-        with torch.no_grad():
-            means[coef] = model.policy.get_distribution(obs).distribution.mean.numpy()
-    assert np.all(means[0.0] > 2.5)                   # PPO alone: the mean stays outside
-    assert np.all(means[10.0] < means[0.0] - 1.0)      # the bound loss pulls it back
-    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "protocol=null", "--set", "bound_loss=1.0")
-    from agents.rl import load
-
-    agent = load(out)
-    assert isinstance(agent.model, BoundedPPO) and agent.model.bound_loss == 1.0
-    env = gym.make("HSBrakeFast-v0")
-    agent.bind(env)
-    obs = _braking_observation(env)
-    assert np.array_equal(agent.predict(obs)[0], load(out).bind(env).predict(obs)[0])
-
-
 @pytest.mark.parametrize("policy_kwargs", [{"net_arch": [16, 16]}, {"net_arch": {"pi": [], "vf": [16]}}])
 @pytest.mark.parametrize("use_sde", [False, True])
 def test_lean_deterministic_predict_is_bit_for_bit_sb3s(policy_kwargs, use_sde):
-    """The evaluation's lean path for plain PPO policies (agents.rl._lean_policy) gives SB3's deterministic
+    """The evaluation's lean path for plain PPO policies (agents.rl.loading._lean_policy) gives SB3's deterministic
     action exactly, clip included (means pushed past both bounds), for float32 and float64 rows; policies it
-    does not cover (SAC's actor, a subclass such as WheelSharedPolicy, a squashed output) keep SB3's predict."""
+    does not cover (SAC's actor, a subclass, a squashed output) keep SB3's predict."""
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.policies import ActorCriticPolicy
 
-    from agents.rl import _lean_policy
-    from agents.wheel_policy import WheelSharedPolicy
+    from agents.rl.loading import _lean_policy
 
     env = gym.make("HSBrakeFast-v0")
     model = PPO("MlpPolicy", env, use_sde=use_sde, policy_kwargs=policy_kwargs, seed=0, device="cpu")
@@ -1347,10 +934,9 @@ def test_lean_deterministic_predict_is_bit_for_bit_sb3s(policy_kwargs, use_sde):
     assert _lean_policy(PPO("MlpPolicy", env, use_sde=True, policy_kwargs={"squash_output": True}, seed=0,
                             device="cpu")) is None
 
-    class Subclass(ActorCriticPolicy):                   # as WheelSharedPolicy is: its actor may differ
+    class Subclass(ActorCriticPolicy):                   # a subclass's actor may differ
         pass
 
-    assert issubclass(WheelSharedPolicy, ActorCriticPolicy)
     assert _lean_policy(PPO(Subclass, env, seed=0, device="cpu")) is None
 
 
@@ -1374,7 +960,7 @@ def test_a_linear_policy_on_a_selected_input_reloads_with_the_training_stacks_in
     assert "trained ppo" in stdout
     agent, venv, env, obs_t, obs = _replay_pair(out)
     assert venv.observation_space.shape == (18,)
-    assert set(agent.split_structure) == {"train_speed", "torque", "creep_estimate", "train_speed@0.05",
+    assert set(agent.input_structure) == {"train_speed", "torque", "creep_estimate", "train_speed@0.05",
                                           "torque@0.05", "creep_estimate@0.05"}
     assert agent.model.policy.action_net.in_features == 18 and len(agent.model.policy.mlp_extractor.policy_net) == 0
     state = None
@@ -1387,55 +973,3 @@ def test_a_linear_policy_on_a_selected_input_reloads_with_the_training_stacks_in
         obs_t, *_ = venv.step(policy_action)
         obs, *_ = env.step(action)
 
-
-def test_held_noise_policy_draws_one_state_independent_offset_per_env_and_holds_it(tmp_path):
-    """HeldNoisePolicy: gSDE's held noise fed a constant latent, so the offset from the mean is the same in
-    every state until the next draw, one draw per env, with std exp(log_std) and Gaussian log-probabilities;
-    the mean (the deterministic action) is MlpPolicy's, it reloads, and needs use_sde."""
-    import torch
-    from stable_baselines3 import PPO
-    from torch.distributions import Normal
-
-    from agents.held_noise import HeldNoisePolicy
-    from agents.rl import _lean_policy
-
-    env = gym.make("HSBrakeFast-v0")
-    kwargs = {"net_arch": {"pi": [], "vf": [16]}, "log_std_init": -0.7}
-    model = PPO(HeldNoisePolicy, env, use_sde=True, policy_kwargs=kwargs, seed=0, device="cpu")
-    policy = model.policy
-    assert policy.log_std.shape == (1, 4)
-    rng = np.random.default_rng(0)
-    a, b = (torch.as_tensor(rng.normal(0.0, 1.0, (2, env.observation_space.shape[0])), dtype=torch.float32)
-            for _ in range(2))
-    with torch.no_grad():
-        policy.reset_noise(2)
-        da, db = policy.get_distribution(a), policy.get_distribution(b)
-        off_a = da.get_actions() - da.distribution.mean
-        off_b = db.get_actions() - db.distribution.mean
-        assert torch.allclose(off_a, off_b, atol=1e-6) and not torch.allclose(off_a[0], off_a[1])
-        policy.reset_noise(2)
-        assert not torch.allclose(policy.get_distribution(a).get_actions() - da.distribution.mean, off_a)
-        draws = []
-        for _ in range(2000):
-            policy.reset_noise(1)
-            d = policy.get_distribution(a[:1])
-            draws.append((d.get_actions() - d.distribution.mean).numpy()[0])
-        assert np.allclose(np.std(draws, axis=0), np.exp(-0.7), rtol=0.06)
-        x = da.get_actions()
-        ref = Normal(da.distribution.mean, torch.exp(policy.log_std)).log_prob(x).sum(-1)
-        assert torch.allclose(da.log_prob(x), ref, atol=1e-4)
-    model.save(tmp_path / "m.zip")
-    again = PPO.load(tmp_path / "m.zip", device="cpu")
-    assert type(again.policy) is HeldNoisePolicy and _lean_policy(again) is not None
-    rows = rng.normal(0.0, 1.0, (8, env.observation_space.shape[0])).astype(np.float32)
-    assert np.array_equal(_lean_policy(again)(rows), model.predict(rows, deterministic=True)[0])
-    with pytest.raises(ValueError, match="use_sde"):
-        PPO(HeldNoisePolicy, env, use_sde=False, seed=0, device="cpu")
-    # by name through train.py, reloaded as an agent
-    out, stdout = _train(tmp_path, "ppo", 256, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_envs=2",
-                         "--set", "use_sde=true", "--set", "policy=HeldNoisePolicy",
-                         "--set", "policy_kwargs={net_arch: {pi: [], vf: [16]}, log_std_init: -0.7}")
-    from agents.rl import load
-
-    agent = load(out)
-    assert type(agent.model.policy) is HeldNoisePolicy and agent._lean is not None

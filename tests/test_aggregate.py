@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.aggregate import aggregate, curves, load_runs, score_matrix
+from agents.protocol.aggregate import aggregate, curves, load_runs, score_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ["50 m/s dry", "70 m/s wet", "90 m/s change"]
@@ -48,7 +48,7 @@ def test_aggregate_command_writes_table_json_and_curves(tmp_path):
     rng = np.random.default_rng(1)
     for i in range(3):
         _write_run(tmp_path / "runs" / f"seed_{i}", 5.0 + i, rng)
-    res = subprocess.run([sys.executable, "-m", "agents.aggregate", f"x={tmp_path}/runs/seed_*", "--out",
+    res = subprocess.run([sys.executable, "-m", "agents.protocol.aggregate", f"x={tmp_path}/runs/seed_*", "--out",
                           str(tmp_path / "out"), "--reps", "300"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "IQM over limit %" in res.stdout and "x" in res.stdout
@@ -57,7 +57,7 @@ def test_aggregate_command_writes_table_json_and_curves(tmp_path):
     table = (tmp_path / "out" / "aggregate.txt").read_text()
     assert table.startswith("agent") and table.strip() in res.stdout
     assert (tmp_path / "out" / "learning_curves.png").stat().st_size > 2000
-    bad = subprocess.run([sys.executable, "-m", "agents.aggregate", f"y={tmp_path}/nothing*"], cwd=ROOT,
+    bad = subprocess.run([sys.executable, "-m", "agents.protocol.aggregate", f"y={tmp_path}/nothing*"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "no run folder matches" in bad.stderr
 
@@ -74,7 +74,7 @@ def test_a_run_without_a_stop_scores_worst_not_nan(tmp_path):
 
 
 def test_an_agent_whose_every_score_failed_is_reported_as_failing_not_as_a_number():
-    from agents.aggregate import _iqm_ci, format_table
+    from agents.protocol.aggregate import _iqm_ci, format_table
 
     m = np.full((3, 2), np.inf)
     assert _iqm_ci(m, 100, 0) == (np.inf, np.inf, np.inf)
@@ -85,7 +85,7 @@ def test_an_agent_whose_every_score_failed_is_reported_as_failing_not_as_a_numbe
 
 
 def test_the_bootstrap_is_deterministic():
-    from agents.aggregate import _iqm_ci
+    from agents.protocol.aggregate import _iqm_ci
 
     m = np.random.default_rng(3).normal(5.0, 1.0, size=(5, 4))
     assert _iqm_ci(m, 300, 0) == _iqm_ci(m, 300, 0)
@@ -98,34 +98,34 @@ def _goal_rows(distances):
                      for (a, s), d in distances.items()]}
 
 
-def test_goal_check_judges_each_criterion_on_the_rows():
-    from agents.goals import check_goals, main
+def test_acceptance_checks_judge_each_criterion_on_the_rows():
+    from agents.protocol.acceptance import check_acceptance, main
 
     scen = ["70 m/s dry", "70 m/s wet", "70 m/s change"]
     ref = {("slip-pi", s): 1090.0 for s in scen} | {("creep-oracle", s): d for s, d in zip(scen, (1020.0, 1010.0, 1080.0))}
     ref |= {("optimal-constant", s): 1200.0 for s in scen}
     good = dict(ref) | {("learned", "70 m/s dry"): 1025.0, ("learned", "70 m/s wet"): 1015.0,
                         ("learned", "70 m/s change"): 1060.0}
-    assert all(ok for _, ok, _ in check_goals(_goal_rows(good), "learned", "creep"))
+    assert all(ok for _, ok, _ in check_acceptance(_goal_rows(good), "learned", "oracle-level"))
     # 1.1 % longer than the oracle on wet, and the mean over the limit above +4 %
     bad = dict(good) | {("learned", "70 m/s wet"): 1021.2, ("learned", "70 m/s change"): 1079.0}
-    res = {c: ok for c, ok, _ in check_goals(_goal_rows(bad), "learned", "creep")}
+    res = {c: ok for c, ok, _ in check_acceptance(_goal_rows(bad), "learned", "oracle-level")}
     assert not res["within 1 % of creep-oracle on dry and wet rail"]
     assert res["shorter than creep-oracle on the sudden change"] and not res["mean over the limit at most +4 %"]
-    # the torque goals: 10 % at 70 m/s dry, shorter everywhere, and a locked wheel fails
+    # beats-constant: 10 % at 70 m/s dry, shorter everywhere, and a locked wheel fails
     torque = dict(ref) | {("ppo", "70 m/s dry"): 1079.0, ("ppo", "70 m/s wet"): 1150.0, ("ppo", "70 m/s change"): 1190.0}
     rows = _goal_rows(torque)
-    assert all(ok for _, ok, _ in check_goals(rows, "ppo", "torque"))
+    assert all(ok for _, ok, _ in check_acceptance(rows, "ppo", "beats-constant"))
     rows["rows"][-1]["locked_duration_s"] = [0.0, 0.2, 0.0, 0.0]
-    assert [ok for _, ok, _ in check_goals(rows, "ppo", "torque")] == [False, True, True]
+    assert [ok for _, ok, _ in check_acceptance(rows, "ppo", "beats-constant")] == [False, True, True]
     with pytest.raises(ValueError, match="not in the evaluation"):
-        check_goals(rows, "sac", "torque")
+        check_acceptance(rows, "sac", "beats-constant")
     with pytest.raises(ValueError, match="kind"):
-        check_goals(rows, "ppo", "rate")
+        check_acceptance(rows, "ppo", "rate")
 
 
-def test_goal_check_command_exits_nonzero_on_a_failed_goal(tmp_path, capsys):
-    from agents.goals import main
+def test_acceptance_command_exits_nonzero_on_a_failed_check(tmp_path, capsys):
+    from agents.protocol.acceptance import main
 
     scen = ["70 m/s dry"]
     rows = _goal_rows({("optimal-constant", scen[0]): 1000.0, ("ppo", scen[0]): 950.0})

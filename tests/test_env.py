@@ -305,7 +305,7 @@ def test_simulator_refuses_time_steps_that_give_no_physical_answer():
 def test_slide_start_begins_episodes_with_sliding_wheels_reproducibly_and_is_off_by_default():
     """Exploring starts: with probability 1 every wheel starts at a creep in the range, the same for the same
     seed in the single env and the batched one; with the default 0 the episode is the standard one bit for bit."""
-    from brake_env.vector import HSBrakeVectorEnv
+    from brake_env.vector_env import HSBrakeVectorEnv
 
     env = gym.make("HSBrakeFast-v0", slide_start_probability=1.0, slide_start_creep=(0.1, 0.3))
     obs, _ = env.reset(seed=4)

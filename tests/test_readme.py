@@ -47,33 +47,33 @@ def _fill(arg):
 def test_every_command_line_parses():
     sys.path.insert(0, str(ROOT))
     import evaluate
-    import train
+    from agents.training.experiment import build_parser as train_parser
     from brake_env.studies.__main__ import build_parser
 
     seen = set()
     for line in _command_lines():
         args = [_fill(a) for a in shlex.split(line.replace("[", "").replace("]", "").replace("...", ""))]
         if args[1] == "train.py":
-            train.parse_args(args[2:])
+            train_parser().parse_args(args[2:])
         elif args[1] == "evaluate.py":
             evaluate.check_args(evaluate.parse_args(args[2:]))
         elif args[1:3] == ["-m", "brake_env.studies"]:
             build_parser().parse_args(args[3:])
-        elif args[1:3] == ["-m", "agents.aggregate"]:
-            from agents.aggregate import build_parser as aggregate_parser
+        elif args[1:3] == ["-m", "agents.protocol.aggregate"]:
+            from agents.protocol.aggregate import build_parser as aggregate_parser
 
             aggregate_parser().parse_args(args[3:])
-        elif args[1:3] == ["-m", "agents.goals"]:
-            from agents.goals import build_parser as goals_parser
+        elif args[1:3] == ["-m", "agents.protocol.acceptance"]:
+            from agents.protocol.acceptance import build_parser as goals_parser
 
             goals_parser().parse_args(args[3:])
-        elif args[1:3] == ["-m", "agents.tune"]:
-            from agents.tune import build_parser as tune_parser, parse_param
+        elif args[1:3] == ["-m", "agents.training.tuning"]:
+            from agents.training.tuning import build_parser as tune_parser, parse_param
 
             for spec in tune_parser().parse_args(args[3:]).param:
                 parse_param(spec)
-        elif args[1:3] == ["-m", "agents.protocol"]:
-            from agents.protocol import build_parser as protocol_parser
+        elif args[1:3] == ["-m", "agents.protocol.validation"]:
+            from agents.protocol.validation import build_parser as protocol_parser
             from agents.registry import check_agent_name
 
             check_agent_name(protocol_parser().parse_args(args[3:]).agent)
@@ -85,8 +85,3 @@ def test_every_command_line_parses():
     assert {"train.py", "evaluate.py", "-m"} <= seen
 
 
-def test_the_imitation_policy_command_uses_a_new_folder_and_its_config_exists():
-    line = next(l for l in _command_lines() if "agents/policies/ppo-imitation/config.yml" in l)
-    args = shlex.split(line)
-    out = Path(args[args.index("--out") + 1])
-    assert not (ROOT / out).exists() and (ROOT / "agents/policies/ppo-imitation/config.yml").exists()

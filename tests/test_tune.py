@@ -1,4 +1,4 @@
-"""agents.tune: the Optuna search's parameter specs, how a trial's values reach train.py, and a two-trial study
+"""agents.training.tuning: the Optuna search's parameter specs, how a trial's values reach train.py, and a two-trial study
 run end to end through the protocol."""
 
 import csv
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents.tune import Param, apply_params, parse_param, set_options, validation_progress
+from agents.training.tuning import Param, apply_params, parse_param, set_options, validation_progress
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,7 +74,7 @@ def test_validation_progress_reads_a_growing_curve_and_scores_a_failed_stop_as_i
 
 
 def test_a_study_without_protocol_or_with_bad_counts_is_refused_before_training(tmp_path):
-    base = [sys.executable, "-m", "agents.tune", "--algo", "learned", "--env", "HSBrake-v0", "--out",
+    base = [sys.executable, "-m", "agents.training.tuning", "--algo", "learned", "--env", "HSBrake-v0", "--out",
             str(tmp_path / "study"), "--param", "learning_rate=log:1e-4:1e-3"]
     res = subprocess.run([*base, "--timesteps", "256", "--trials", "1", "--set", "protocol=null"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
@@ -93,7 +93,7 @@ def test_a_two_trial_study_runs_in_parallel_through_the_protocol_and_records_eve
     trials.csv records both with their values, best.yml the winner as train.py --set options, and a rerun with
     the same --out continues the study."""
     out = tmp_path / "study"
-    cmd = [sys.executable, "-m", "agents.tune", "--algo", "learned", "--env", "HSBrake-v0", "--timesteps", "256",
+    cmd = [sys.executable, "-m", "agents.training.tuning", "--algo", "learned", "--env", "HSBrake-v0", "--timesteps", "256",
            "--trials", "2", "--jobs", "2", "--out", str(out), "--param", "learning_rate=log:1e-4:1e-3",
            "--param", "policy_kwargs.log_std_init=float:-3:-1", "--pruner", "none",
            "--set", "n_envs=2", "--set", "n_steps=64", "--set", "batch_size=64", "--set", "checkpoint_freq=256",
@@ -117,7 +117,7 @@ def test_a_two_trial_study_runs_in_parallel_through_the_protocol_and_records_eve
     assert best["value_pct"] == pytest.approx(min(float(r["value"]) for r in rows), abs=1e-4)
     assert "best: trial" in res.stdout and "n_envs=2" in best["set"]
     sys.path.insert(0, str(ROOT))
-    import train
+    from agents.training import experiment as train
 
     # best.yml's --set options on the shipped recipe give the best trial's configuration, key for key
     winner = yaml.safe_load((Path(best["folder"]) / "seed_0" / "config.yml").read_text())["hyperparameters"]

@@ -9,8 +9,8 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import brake_env
 from brake_env import RailCondition, Simulator, build_scenario
-from brake_env.batch import BatchSimulator
-from brake_env.vector import HSBrakeVectorEnv, stack_infos
+from brake_env.batch_simulator import BatchSimulator
+from brake_env.vector_env import HSBrakeVectorEnv, stack_infos
 
 FAST = {"initial_speed_mps": (8.0, 20.0), "max_episode_steps": 300, "rail": ("dry", "wet", "change"), "irregularity": ("random", "sinusoid"),
         "sensor_noise": 1.0}
@@ -119,7 +119,7 @@ def test_env_i_reproduces_gym_make_with_seed_plus_i_over_a_whole_mem_episode():
 
 def test_vector_env_spaces_seeding_render_and_registration():
     for env_id in ("HSBrake-v0", "HSBrakeRandom-v0", "HSBrakeFast-v0"):
-        assert gym.spec(env_id).vector_entry_point == "brake_env.vector:HSBrakeVectorEnv"
+        assert gym.spec(env_id).vector_entry_point == "brake_env.vector_env:HSBrakeVectorEnv"
     venv = gym.make_vec("HSBrakeFast-v0", num_envs=4, vectorization_mode="vector_entry_point",
                         render_mode="rgb_array", initial_speed_mps=(20.0, 80.0))
     assert venv.num_envs == 4 and venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
@@ -207,7 +207,7 @@ def test_sb3_adapter_matches_dummy_vec_env_and_trains_with_vecnormalize_and_eval
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from agents.vec_env import make_batched_vec_env
+    from agents.rl.sb3_vec_env import make_batched_vec_env
 
     kwargs = {"initial_speed_mps": (8.0, 15.0), "rail": ("dry", "wet"), "max_episode_steps": 250}
     batched = make_batched_vec_env("HSBrakeFast-v0", 3, seed=5, env_kwargs=kwargs)

@@ -1,0 +1,193 @@
+"""The field's protocol for claims about learned agents: choose the checkpoint on a validation set,
+report on a held-out test set that neither training nor the choice saw (:mod:`agents.protocol.suites`).
+
+The score is the distance over the adhesion
+limit (%) of each episode, as in the evaluation table; an episode *fails* (None, scored +inf) when the
+train did not stop or when a wheel slid (the env's definition: locked for 0.1 s above 3 m/s), because
+the task is the shortest stop without sliding, and a sliding stop would otherwise rank by its distance
+alone (it did: SAC's all-wheels-sliding stops at about +60 % once outranked its clean ones).
+``test.json`` also lists which episodes slid.
+``ProtocolCallback`` evaluates the model every ``eval_freq`` steps on the validation set, writes the
+curve to ``eval/validation.json`` and keeps the best checkpoint (with ``restore_rng``, the global random
+states of torch, numpy and ``random`` are put back after each validation: loading the checkpoint with SB3's
+``load`` re-seeds them with the run's seed, which without it restarts the training's exploration noise and
+minibatch order from the seed's stream after every validation; recipes before version 0.7 ran that way);
+:func:`test_run` scores that checkpoint on the test set into ``test.json`` (what ``python -m agents.protocol.aggregate``
+reads).
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from .aggregate import json_safe, mean_pct
+from .suites import ENV_ID, TEST, VALIDATION
+
+__all__ = ["evaluate_cases", "overall_mean_pct", "ProtocolCallback", "test_run"]
+
+def _label(case: dict[str, Any]) -> str:
+    return f"{case['initial_speed_mps']:g} m/s {case['rail']}"
+
+
+def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> dict[str, Any]:
+    """Run ``agent`` on each case (its own episode, random track profile, seeded); per scenario label
+    the list of distances over the adhesion limit (%)."""
+    import gymnasium as gym
+
+    from .evaluation import run_episode
+
+    by_label: dict[str, list] = {}
+    slid: dict[str, list] = {}
+    for case in cases:
+        env = gym.make(env_id, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
+        try:
+            r = run_episode(env, agent, case["seed"], record_every=10**9, measure=False)
+        finally:
+            env.close()
+        sliding = any(t is not None for t in r.lock_time_s)
+        by_label.setdefault(_label(case), []).append(None if sliding else r.over_limit_pct)
+        slid.setdefault(_label(case), []).append(sliding)
+    return {"scenarios": list(by_label), "over_limit_pct": list(by_label.values()), "slid": list(slid.values())}
+
+
+def overall_mean_pct(per_scenario: list[list]) -> float:
+    """Mean over every episode of every scenario, a failed one counting as +inf."""
+    return mean_pct([v for eps in per_scenario for v in eps])
+
+
+class ProtocolCallback(BaseCallback):
+    """Every ``eval_freq`` env steps: save the model and its normalisation as a checkpoint in
+    ``RUN/eval/``, score it on the validation set, append to ``eval/validation.json``; keep the best."""
+
+    def __init__(self, out: Path, eval_freq: int, cases: list[dict[str, Any]] | None = None,
+                 env_id: str = ENV_ID, restore_rng: bool = False) -> None:
+        super().__init__()
+        if not isinstance(restore_rng, bool):
+            raise ValueError(f"protocol.restore_rng = {restore_rng!r}: must be true or false")
+        self.restore_rng = restore_rng
+        self.folder = Path(out) / "eval"
+        self.eval_freq = int(eval_freq)
+        self.cases = cases or VALIDATION
+        self.env_id = env_id
+        self._last = 0
+        self.curve: dict[str, Any] = {"timesteps": [], "scenarios": None, "over_limit_pct": [], "best": None}
+        saved = self.folder / "validation.json"
+        if saved.exists():                       # a resumed run (train.py refuses a fresh run in a used folder)
+            self.curve = json.loads(saved.read_text())
+            if self.curve["timesteps"]:
+                self._last = int(self.curve["timesteps"][-1])
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.eval_freq:
+            self._last = self.num_timesteps
+            self.evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.curve["timesteps"] or self.curve["timesteps"][-1] != self.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> None:
+        from ..rl.loading import load
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        steps = int(self.num_timesteps)
+        path = self.folder / f"model_{steps}_steps.zip"
+        self.model.save(path)
+        norm = self.model.get_vec_normalize_env()
+        if norm is not None:
+            norm.save(str(self.folder / f"model_vecnormalize_{steps}_steps.pkl"))
+        saved = _rng_states() if self.restore_rng else None
+        res = evaluate_cases(load(path), self.cases, self.env_id)        # load() re-seeds the global RNGs
+        if saved is not None:
+            _set_rng_states(saved)
+        c = self.curve
+        c["timesteps"].append(steps)
+        c["scenarios"] = res["scenarios"]
+        c["over_limit_pct"].append([mean_pct(eps) for eps in res["over_limit_pct"]])
+        score = overall_mean_pct(res["over_limit_pct"])
+        best = c["best"]
+        best_score = np.inf if best is None or best["mean_over_limit_pct"] is None else best["mean_over_limit_pct"]
+        superseded = set(c["timesteps"][-2:-1]) | ({best["timesteps"]} if best is not None else set())
+        if best is None or score < best_score:
+            c["best"] = {"timesteps": steps, "mean_over_limit_pct": score, "model": path.name, "env": self.env_id}
+        for old in superseded - {c["best"]["timesteps"], steps}:    # only the best and the latest are kept
+            self._remove(old)
+        (self.folder / "validation.json").write_text(json.dumps(json_safe(c), indent=1))
+
+    def _remove(self, steps: int) -> None:
+        for name in (f"model_{steps}_steps.zip", f"model_vecnormalize_{steps}_steps.pkl"):
+            (self.folder / name).unlink(missing_ok=True)
+
+
+def _rng_states() -> tuple:
+    import torch
+
+    return random.getstate(), np.random.get_state(), torch.get_rng_state()
+
+
+def _set_rng_states(states: tuple) -> None:
+    import torch
+
+    random.setstate(states[0])
+    np.random.set_state(states[1])
+    torch.set_rng_state(states[2])
+
+
+def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | None = None) -> dict[str, Any]:
+    """Score the validation-chosen checkpoint of a run (``eval/model_N_steps.zip``, loadable with
+    :func:`agents.rl.loading.load`) on the test set; writes ``RUN/test.json``."""
+    from ..rl.loading import load
+
+    out = Path(out)
+    val = json.loads((out / "eval" / "validation.json").read_text())
+    best = val["best"]
+    model = out / "eval" / best["model"]
+    res = evaluate_cases(load(model), (cases or TEST)[:limit], best.get("env", ENV_ID))
+    res.update({"checkpoint": f"eval/{best['model']}", "timesteps": best["timesteps"]})
+    (out / "test.json").write_text(json.dumps(res, indent=1))
+    return res
+
+
+def build_parser():
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m agents.protocol.validation", description=main.__doc__)
+    p.add_argument("agent", help="an agent name of evaluate.py or a run folder")
+    p.add_argument("--out", type=Path, required=True)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.protocol.validation AGENT --out DIR``: score any agent of evaluate.py (a baseline, or a
+    run folder) on the test set into ``DIR/test.json``, so that ``agents.aggregate`` can set it beside
+    the learned runs (a deterministic baseline is one run)."""
+    import sys
+
+    args = build_parser().parse_args(argv)
+    from ..registry import make_agent
+
+    try:
+        agent = make_agent(args.agent)
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"python -m agents.protocol.validation: {args.agent}: {err}") from None
+    res = evaluate_cases(agent, TEST)
+    res.update({"agent": args.agent})
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "test.json").write_text(json.dumps(res, indent=1))
+    n = sum(len(eps) for eps in res["over_limit_pct"])
+    print(f"{args.agent}: {n} test episodes, mean distance over the adhesion limit "
+          f"{overall_mean_pct(res['over_limit_pct']):+.2f} %; {args.out / 'test.json'}", file=sys.stdout)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""Stable-baselines3 policies loaded from a run folder, behind the common predict protocol."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..base import Agent
+from .actions import CreepTargetAgent, HeldAgent, share_action
+from .features import FeatureFilter, check_floor, check_saturation, policy_features, with_creep_estimate
+from .sb3_vec_env import filtered_structure
+
+__all__ = ["RLAgent", "load", "resolve_model", "chosen_checkpoint", "INFERENCE_OBJECTS"]
+
+
+def _no_schedule(progress_remaining: float) -> float:
+    return 0.0
+
+
+# what a model loaded for acting needs in place of the training schedules SB3 pickles into its zip
+INFERENCE_OBJECTS = {"learning_rate": 0.0, "lr_schedule": _no_schedule, "clip_range": _no_schedule}
+
+
+def chosen_checkpoint(run: Path) -> Path | None:
+    """The protocol's choice of a run folder (``eval/validation.json``'s best checkpoint), or None without one."""
+    val = Path(run) / "eval" / "validation.json"
+    if not val.exists():
+        return None
+    import json
+
+    try:
+        best = json.loads(val.read_text())["best"]
+        return Path(run) / "eval" / best["model"]
+    except (ValueError, KeyError, TypeError):
+        raise ValueError(f"{val}: not a validation curve with a best checkpoint") from None
+
+
+def resolve_model(path: Path, which: str = "model") -> tuple[Path, Path, Path | None]:
+    """(model .zip, run folder, normalisation .pkl or None) of a run folder or any model a run wrote.
+
+    A run folder means its protocol-chosen checkpoint where it has one (RUN/eval/model_N_steps.zip with
+    RUN/eval/model_vecnormalize_N_steps.pkl), else its final model (RUN/model.zip, RUN/vecnormalize.pkl); a
+    model file is itself: RUN/checkpoints/model_N_steps.zip (RUN/checkpoints/model_vecnormalize_N_steps.pkl),
+    RUN/eval/best_model.zip (RUN/eval/best_vecnormalize.pkl)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"agent {str(path)!r}: no such run folder or model file")
+    if path.is_dir():
+        model = (chosen_checkpoint(path) if which == "model" else None) or path / f"{which}.zip"
+    else:
+        model = path
+    if model.suffix != ".zip" or not model.exists():
+        raise FileNotFoundError(f"agent {str(path)!r}: no model at {model} (a run folder or a model .zip)")
+    run = model.parent
+    for candidate in (model.parent, model.parent.parent):
+        if (candidate / "config.yml").exists():
+            run = candidate
+            break
+    stem = model.stem
+    if stem.startswith("model_") and stem.endswith("_steps"):              # a checkpoint
+        norm = model.parent / f"model_vecnormalize_{stem[len('model_'):]}.pkl"
+    elif stem == "best_model":
+        norm = model.parent / "best_vecnormalize.pkl"
+    else:
+        norm = model.parent / "vecnormalize.pkl"
+    return model, run, (norm if norm.exists() else None)
+
+
+def load(path: str | Path, which: str = "model"):
+    """Any model a training run wrote, as an agent with ``predict()``: a run folder (its protocol-chosen
+    checkpoint, else its final model), a checkpoint, or ``eval/best_model.zip``; with its run's feature transform and the
+    observation normalisation saved beside it (see :class:`RLAgent`). A run whose policy sets creep
+    targets (``action: creep_target``) comes with its inner loop, and one whose
+    policy decides every ``decision_interval_s`` holds each decision that long, so that every agent speaks
+    torques on the standard env."""
+    agent = RLAgent(path, which)
+    if agent.decision_interval_s is not None:         # a torque policy (checked in RLAgent)
+        return HeldAgent(agent, agent.decision_interval_s)
+    if agent.action == "creep_target":
+        return CreepTargetAgent(agent)
+    return agent
+
+
+class RLAgent(Agent):
+    """A saved PPO or SAC model with its observation normalisation and feature transform.
+
+    ``path``: a run folder (model.zip, vecnormalize.pkl, config.yml) or any model .zip the run wrote
+    (checkpoints/model_N_steps.zip, eval/best_model.zip): the run's config.yml is found beside it or
+    one folder up, and the normalisation saved with that model is used. The observation goes through
+    the same steps as in training: creep features (if configured), their low-pass copy
+    (``feature_filter``, whose per-env filter is the predict ``state``, restarted at ``episode_start``), then
+    the saved VecNormalize statistics (frozen); a policy with one action for the four wheels
+    (``shared_action``) has it repeated for each.
+    """
+
+    def __init__(self, path: str | Path, which: str = "model") -> None:
+        from .recipe import algo_class, check_decision_interval
+
+        model_path, folder, norm_path = resolve_model(Path(path), which)
+        cfg_path = folder / "config.yml"
+        cfg = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else {}
+        hyper = cfg.get("hyperparameters") or {}
+        self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
+        try:
+            model_cls = algo_class(self.algo)
+        except ValueError as err:
+            raise ValueError(f"{cfg_path}: {err}") from None
+        self.features = hyper.get("features")
+        self.creep_saturation = check_saturation(hyper.get("creep_saturation"))
+        self.creep_floor_mps = check_floor(hyper.get("creep_floor_mps"))
+        self.hyper = hyper
+        self.action = hyper.get("action", "torque")
+        self.shared_action = bool(hyper.get("shared_action", False))
+        # the zip's cloudpickled schedules are training state: replaced here, so loading never unpickles them
+        self.model = model_cls.load(model_path, device="cpu", custom_objects=INFERENCE_OBJECTS)
+        self._lean = _lean_policy(self.model)
+        self.obs_rms = None
+        if norm_path is not None:
+            with norm_path.open("rb") as fh:
+                vn = pickle.load(fh)
+            if getattr(vn, "norm_obs", False):
+                self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
+        elif (hyper.get("normalize") or {}).get("norm_obs"):
+            raise FileNotFoundError(f"{model_path}: its run normalises observations, but no normalisation was saved "
+                                    f"with this model (looked for it beside it)")
+        self.name = f"{self.algo}:{folder.name}" + ("" if model_path.name == "model.zip" else f"/{model_path.stem}")
+        try:
+            self.decision_interval_s = check_decision_interval(hyper)
+        except ValueError as err:
+            raise ValueError(f"{cfg_path}: {err}") from None
+        self.feature_filter = hyper.get("feature_filter")
+        self.filter = None
+        self.env = None
+        self.structure: dict[str, slice] | None = None
+
+    def bind(self, env: Any) -> "RLAgent":
+        """Bind to an env: its layout gives the policy input's (``structure``: the env's observation, then
+        the creep estimates where the run appends them, as its training wrappers did), which the feature
+        filter reads; ``input_structure`` names the parts of what the policy sees (a filtered copy as
+        ``name@tau``)."""
+        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        structure, n = dict(self.env.observation_structure), self.env.observation_space.shape[0]
+        if self.features == "creep":
+            structure = with_creep_estimate(structure, n)
+        self.structure = structure
+        if self.feature_filter:
+            # the filter steps once a decision, as in training
+            self.filter = FeatureFilter(self.feature_filter, self.decision_interval_s or self.env.control_interval_s,
+                                        structure)
+            self.input_structure = filtered_structure(structure, self.filter, max(p.stop for p in structure.values()))
+        else:
+            self.input_structure = structure
+        return self
+
+    def transform(self, observation: np.ndarray, state: np.ndarray | None = None,
+                  episode_start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(the policy's input, the feature filter's new state: None without one) for ``observation``."""
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.features == "creep":
+            if self.env is None:
+                raise RuntimeError("RLAgent.bind(env) must be called first: the features need the observation layout")
+            feats = policy_features(obs, self.env.observation_structure, self.env.wheel_radius_m,
+                                    self.creep_saturation, self.creep_floor_mps)
+            obs = np.concatenate([obs, feats], axis=-1)
+        if self.feature_filter:
+            if self.filter is None:
+                raise RuntimeError("RLAgent.bind(env) must be called first: the feature filter needs the control interval")
+            batch = obs[None] if obs.ndim == 1 else obs
+            start = (None if episode_start is None
+                     else np.broadcast_to(np.atleast_1d(episode_start).astype(bool), batch.shape[:1]))
+            out, state = self.filter.apply(batch, state, start)
+            obs = out[0] if obs.ndim == 1 else out
+        else:
+            state = None
+        if self.obs_rms is not None:
+            obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+                          -self.clip_obs, self.clip_obs).astype(np.float32)
+        return obs, state
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's predict; ``state`` is the feature filter's (None without one), restarted at ``episode_start``."""
+        single = np.ndim(observation) == 1
+        obs, state = self.transform(observation, state, episode_start)
+        rows = obs.reshape(-1, obs.shape[-1])
+        if deterministic and self._lean is not None:
+            action = self._lean(rows)
+        else:
+            action, _ = self.model.predict(rows, None, None, deterministic)
+        if self.shared_action:                           # one value for the four wheels
+            action = share_action(action)
+        if single:
+            action = action[0]
+        return action, state
+
+
+def _lean_policy(model):
+    """For a plain SB3 ``ActorCriticPolicy`` (PPO's ``MlpPolicy``, unsquashed): a function giving the deterministic action of a batch of rows, bit for bit SB3's
+    ``predict(deterministic=True)`` (the same modules on the same float32 input, then the clip to the action
+    space), without its per-call costs (``set_training_mode`` walking the modules, the checks, building the
+    action distribution), which made up two thirds of an evaluation step's policy time. Any other policy
+    (SAC's actor, squashed outputs): None, and SB3's own predict is used."""
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    policy = model.policy
+    if type(policy) is not ActorCriticPolicy or policy.squash_output:
+        return None
+    policy.set_training_mode(False)
+    low, high = model.action_space.low, model.action_space.high
+    shape = model.action_space.shape
+
+    def act(rows: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            features = policy.extract_features(torch.as_tensor(rows), policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        return np.clip(mean.numpy().reshape((-1, *shape)), low, high)
+
+    return act

@@ -1,0 +1,1 @@
+"""The experiment manager behind train.py, and the hyperparameter search over it."""

@@ -1,0 +1,355 @@
+"""The native vector env: N HSBrake envs whose simulations advance in one parallel numba call.
+
+``gymnasium.make_vec("HSBrake-v0", num_envs=N, vectorization_mode="vector_entry_point")`` (or any
+registered HSBrake id) returns a :class:`HSBrakeVectorEnv`. Each of its N envs is an ordinary
+:class:`~brake_env.env.HSBrakeEnv` (scenario draws, observation, reward, info: the single env's own
+code, each env with its own ``np_random``); only the simulation is batched
+(:class:`~brake_env.batch_simulator.BatchSimulator`): one call advances every running train over the cores.
+Env i of ``reset(seed=s)`` therefore reproduces ``gymnasium.make(id)`` reset with seed ``s + i``
+and given the same actions, bit for bit (tested over whole episodes and across autoresets).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+import copy
+
+from .batch_simulator import BatchSimulator
+from .env import HSBrakeEnv, unbatch_infos
+from .simulator import Simulator, has_run_in
+
+__all__ = ["HSBrakeVectorEnv", "stack_infos", "unstack_infos", "with_masks"]
+
+
+def with_masks(infos: dict[str, Any], n: int) -> dict[str, Any]:
+    """Batched infos in which every env has every key: add the all-True ``_key`` masks (recursively)."""
+    out: dict[str, Any] = {}
+    for key, value in infos.items():
+        out[key] = with_masks(value, n) if isinstance(value, dict) else value
+        out[f"_{key}"] = np.ones(n, dtype=np.bool_)
+    return out
+
+
+def stack_infos(infos: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
+    """Per-env info dicts -> one dict of arrays with ``_key`` masks, as Gymnasium's
+    ``VectorEnv._add_info`` builds it env by env (same keys, dtypes and masks; tested), in one pass
+    per key. ``None`` stands for an env with no info this step. Nested dicts recurse;
+    ``final_obs`` and values of other types are object arrays."""
+    n = len(infos)
+    keys: dict[str, None] = {}
+    for d in infos:
+        if d:
+            keys.update(dict.fromkeys(d))
+    out: dict[str, Any] = {}
+    for key in keys:
+        idx = [i for i, d in enumerate(infos) if d is not None and key in d]
+        first = infos[idx[0]][key]
+        if key == "final_obs":
+            arr = np.full(n, None, dtype=object)
+            for i in idx:
+                arr[i] = infos[i][key]
+        elif isinstance(first, dict):
+            arr = stack_infos([d[key] if d is not None and key in d else None for d in infos])
+        elif type(first) in (int, float, bool) or isinstance(first, np.number):
+            arr = np.zeros(n, dtype=type(first))
+            arr[idx] = [infos[i][key] for i in idx]
+        elif isinstance(first, np.ndarray):
+            arr = np.zeros((n, *first.shape), dtype=first.dtype)
+            arr[idx] = [infos[i][key] for i in idx]
+        else:
+            arr = np.full(n, None, dtype=object)
+            for i in idx:
+                arr[i] = infos[i][key]
+        mask = np.zeros(n, dtype=np.bool_)
+        mask[idx] = True
+        out[key] = arr
+        out[f"_{key}"] = mask
+    return out
+
+
+def unstack_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """The inverse of :func:`stack_infos`: batched infos with ``_key`` masks -> one info dict per env, each with
+    the keys its masks give it (0-d values as Python scalars, rows as arrays, nested dicts alike)."""
+    out: list[dict[str, Any]] = [{} for _ in range(n)]
+    for key, value in infos.items():
+        if key[:1] == "_":
+            continue
+        mask = infos.get(f"_{key}")
+        rows = np.flatnonzero(mask) if mask is not None else range(n)
+        if isinstance(value, dict):
+            nested = unstack_infos(value, n)
+            for i in rows:
+                out[i][key] = nested[i]
+        elif value.ndim == 1 and value.dtype != object:
+            col = value.tolist()
+            for i in rows:
+                out[i][key] = col[i]
+        else:
+            for i in rows:
+                out[i][key] = value[i]
+    return out
+
+
+class HSBrakeVectorEnv(VectorEnv):
+    """N HSBrake-v0 envs stepped together (see the module docstring).
+
+    - ``num_envs``: N >= 1; ``max_episode_steps``: an extra time limit in steps (as ``TimeLimit``), None
+      for none (each env truncates at its own ``max_episode_s`` anyway); ``num_threads``: threads of the parallel kernel
+      (default: every core); ``autoreset_mode``: ``"next_step"`` (Gymnasium's default: the step after an
+      episode ends resets that env and ignores its action, reward 0) or ``"same_step"`` (the env resets
+      within the step that ended it; the last observation and info are in ``infos["final_obs"]`` and
+      ``infos["final_info"]``); every other keyword goes to each :class:`HSBrakeEnv` (as for ``gym.make``).
+    - ``step``: actions ``(N, 4)``; returns observations ``(N, n_obs)``, rewards, terminations and
+      truncations ``(N,)`` and infos as a dict of arrays with ``_key`` masks (Gymnasium's convention).
+      A NaN or infinite action raises ``ValueError`` naming its env, before any env moves.
+    - ``render()``: env 0's frame.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, num_threads: int | None = None,
+                 prewarm: bool = True, render_mode: str | None = None, **env_kwargs: Any) -> None:
+        if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
+            raise ValueError(f"num_envs = {num_envs!r} is outside the allowed range [1, inf) (an integer)")
+        if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
+                                                  and max_episode_steps >= 1):
+            raise ValueError(f"max_episode_steps = {max_episode_steps!r} is outside the allowed range [1, inf) or None")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: must be 'next_step' or 'same_step'") from None
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: must be 'next_step' or 'same_step'")
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.autoreset_mode = mode
+        self.metadata = dict(self.metadata, autoreset_mode=mode)
+        self.render_mode = render_mode
+        self.envs = [HSBrakeEnv(render_mode=render_mode if i == 0 else None, **env_kwargs)
+                     for i in range(self.num_envs)]
+        first = self.envs[0]
+        if not isinstance(prewarm, (bool, np.bool_)):
+            raise ValueError(f"prewarm = {prewarm!r}: must be True or False")
+        # Pre-warming: the next episode of env i is predicted from a copy of its np_random (exact when
+        # nothing else draws from it during the episode, i.e. without sensor noise) and its 1 s run-in
+        # advances in a shadow train of the batch, in parallel with the running envs, so that the
+        # reset finds it done. A wrong prediction is only a cache miss: the reset runs in as usual.
+        self.prewarm = bool(prewarm) and first.sensor_noise == 0.0
+        # the shadows also run the run-ins of an explicit reset() in parallel (exact with noise too)
+        shadows = [Simulator(first.simulator.scenario) for _ in self.envs]
+        self.batch = BatchSimulator([env.simulator for env in self.envs] + shadows, num_threads=num_threads)
+        self._shadows = self.batch.simulators[self.num_envs:]
+        self._shadow_left = np.zeros(self.num_envs, dtype=np.int64)
+        self._shadow_scenario: list[Any] = [None] * self.num_envs
+        self.prewarm_hits = 0
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._steps_per_control = first._steps_per_control
+        self._obs = np.zeros((self.num_envs, *self.single_observation_space.shape), dtype=np.float32)
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._commands = np.zeros((self.batch.size, 4))
+        self._running = np.zeros(self.batch.size, dtype=np.bool_)
+        self._reset_once = False
+
+    # ---------------------------------------------------------------- Gymnasium API
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset every env (or those of ``options["reset_mask"]``); env i gets seed ``seed + i``."""
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed has {len(seeds)} values: must be one integer or {self.num_envs} (one per env)")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=np.bool_)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] = {mask!r}: must be a bool array of shape ({self.num_envs},) "
+                                 "with at least one True")
+        per_env: list[dict[str, Any] | None] = [None] * self.num_envs
+        self._run_in_ahead(np.flatnonzero(mask), seeds, options)
+        for i in np.flatnonzero(mask):
+            self._obs[i], per_env[i] = self._reset_env(i, seed=seeds[i], options=options or None)
+            self._autoreset[i] = False
+        self._reset_once = True
+        return self._obs.copy(), stack_infos(per_env)
+
+    def step(self, actions: Any):
+        n = self.num_envs
+        resetting = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, np.bool_)
+        run = np.flatnonzero(~resetting)
+        obs_r, rew_r, term_r, trunc_r, infos_r, extras_r = self._advance(actions, run)
+        obs = self._obs
+        rewards = np.zeros(n)
+        terminations = np.zeros(n, dtype=np.bool_)
+        truncations = np.zeros(n, dtype=np.bool_)
+        obs[run], rewards[run], terminations[run], truncations[run] = obs_r, rew_r, term_r, trunc_r
+        ended = terminations | truncations
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        if len(run) == n and not (same_step and ended.any()):
+            infos = with_masks(infos_r, n)            # the common case: every env stepped, none reset
+            if any(e is not None for e in extras_r):
+                infos.update(stack_infos(extras_r))
+        else:
+            per_env: list[dict[str, Any] | None] = [None] * n
+            for i, info, extra in zip(run, unbatch_infos(infos_r, len(run)), extras_r):
+                if extra:
+                    info.update(extra)
+                if same_step and ended[i]:
+                    final_obs = obs[i].copy()
+                    obs[i], reset_info = self._reset_env(i)
+                    info = {"final_obs": final_obs, "final_info": info, **reset_info}
+                per_env[i] = info
+            for i in np.flatnonzero(resetting):
+                obs[i], per_env[i] = self._reset_env(i)
+            infos = stack_infos(per_env)
+        self._autoreset = ended if not same_step else np.zeros(n, np.bool_)
+        return obs.copy(), rewards, terminations, truncations, infos
+
+    def _advance(self, actions: Any, run: np.ndarray):
+        """Step the envs ``run`` (indices): validate their actions (a bad one raises ``ValueError``
+        naming its env, before anything moves), advance their simulations in one batched call, then
+        the envs' own reward, observation and info code over the batch. Returns, for those envs,
+        observations, rewards, terminations, truncations (the time limit, as Gymnasium's
+        ``TimeLimit``), infos as arrays, and the extra info of ended episodes."""
+        if not self._reset_once:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        n = self.num_envs
+        acts = np.asarray(actions)
+        if acts.shape != (n, 4):
+            raise ValueError(f"actions have shape {acts.shape}: must be ({n}, 4), one row of 4 wheel actions per env")
+        lead = self.envs[0]
+        all_run = len(run) == n
+        try:
+            commands_r = lead.action_to_torque(acts if all_run else acts[run])
+        except ValueError as err:
+            bad = int(np.flatnonzero(~np.isfinite(np.asarray(acts[run], dtype=np.float64)).all(axis=1))[0])
+            raise ValueError(f"actions[{run[bad]}] (env {run[bad]}): {err}") from None
+        commands = self._commands
+        commands[run] = commands_r
+        state = self.batch.state
+        wh, sc = state["wh"][:n], state["sc"][:n]
+        before = lead._measure(wh, sc)
+        running = self._running
+        running[:] = False
+        running[run] = True
+        if self.prewarm:
+            running[n:] = self._shadow_left >= self._steps_per_control
+        self.batch.advance_steps(commands, self._steps_per_control, mask=running)
+        if self.prewarm:
+            self._shadow_left[running[n:]] -= self._steps_per_control
+            for i in np.flatnonzero(running[n:] & (self._shadow_left < self._steps_per_control)):
+                self._finish_shadow(i)
+        envs = self.envs if all_run else [self.envs[i] for i in run]
+        if not all_run:
+            wh, sc = wh[run], sc[run]
+            before = tuple(b[run] for b in before)
+        obs, rewards, terminations, truncations, infos, extras = lead._finish_steps(envs, wh, sc, commands_r, before)
+        limit = self.max_episode_steps
+        if limit is not None:                           # an extra limit, as gymnasium's TimeLimit adds
+            truncations |= np.array([e._steps >= limit for e in envs], dtype=np.bool_)
+        return obs, rewards, terminations, truncations, infos, extras
+
+    # ---------------------------------------------------------------- resets and pre-warming
+    def _reset_env(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset env i (taking its pre-warmed run-in if it is the scenario drawn), then pre-warm the next."""
+        env = self.envs[i]
+        if self.prewarm and self._shadow_scenario[i] is not None:
+            self._finish_shadow(i)
+        prepared = env.simulator._prepared
+        out = env.reset(seed=seed, options=options)
+        if prepared is not None and env.simulator.scenario == prepared[0]:
+            self.prewarm_hits += 1
+        if self.prewarm:
+            self._predict(i)
+        return out
+
+    def _run_in_ahead(self, indices: Sequence[int], seeds: Sequence[int | None], options: dict[str, Any] | None) -> None:
+        """Before resetting ``indices`` with these seeds and options: draw each env's scenario as its
+        reset will (from a copy of the generator the seed gives), and run their run-ins in one
+        parallel batch call, so that the resets find them done."""
+        from gymnasium.utils import seeding
+
+        scheduled: list[Any] = []
+        mask = np.zeros(self.batch.size, dtype=np.bool_)
+        for i in indices:
+            env = self.envs[i]
+            rng = seeding.np_random(seeds[i])[0] if seeds[i] is not None else copy.deepcopy(env.np_random)
+            scenario = self._start_shadow(i, rng, dict(options or {}), scheduled)
+            if scenario is not None:
+                scheduled.append(scenario)
+                mask[self.num_envs + i] = True
+        if mask.any():
+            steps = int(self._shadow_left[np.flatnonzero(mask[self.num_envs:])].min())
+            self.batch.advance_steps(np.zeros((self.batch.size, 4)), steps, mask=mask)
+            self._shadow_left[mask[self.num_envs:]] -= steps
+            for i in np.flatnonzero(mask[self.num_envs:]):
+                self._finish_shadow(i)
+
+    def _predict(self, i: int) -> None:
+        """Start the run-in of env i's next episode (autoreset: no seed, no options) in its shadow."""
+        self._start_shadow(i, copy.deepcopy(self.envs[i].np_random), {})
+
+    def _start_shadow(self, i: int, rng: Any, options: dict[str, Any], scheduled: Sequence[Any] = ()) -> Any:
+        """Draw env i's next scenario from ``rng`` as its reset will, and start its run-in in shadow i;
+        the scenario, or None when the reset will find its state anyway (the current scenario, a cached
+        one, or one already ``scheduled``)."""
+        env = self.envs[i]
+        scenario, _ = env._draw_scenario(rng, options)
+        if (scenario == env.simulator.scenario or has_run_in(scenario)
+                or any(scenario == other for other in scheduled)):
+            return None
+        self._shadow_left[i] = self._shadows[i].begin_run_in(scenario)
+        self._shadow_scenario[i] = scenario
+        return scenario
+
+    def _finish_shadow(self, i: int) -> None:
+        """Complete shadow i's run-in (the few steps a control interval does not divide, or all of
+        them if its env ends first) and hand the state to env i's simulator."""
+        shadow = self._shadows[i]
+        left = int(self._shadow_left[i])
+        if left > 0:
+            shadow._run_kernel(left)
+        self.envs[i].simulator._prepared = (self._shadow_scenario[i], shadow.end_run_in())
+        self._shadow_left[i] = 0
+        self._shadow_scenario[i] = None
+
+    def render(self):
+        return self.envs[0].render()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+
+    # ---------------------------------------------------------------- per-env access (as SyncVectorEnv)
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call (or read) ``name`` on every env; a tuple of the results."""
+        out = []
+        for env in self.envs:
+            attr = getattr(env, name)
+            out.append(attr(*args, **kwargs) if callable(attr) else attr)
+        return tuple(out)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        return tuple(getattr(env, name) for env in self.envs)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        if not isinstance(values, (list, tuple)):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"values has {len(values)} entries: must be one or {self.num_envs}")
+        for env, value in zip(self.envs, values):
+            setattr(env, name, value)
