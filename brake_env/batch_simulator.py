@@ -23,12 +23,17 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import BANDW, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_TCMD
+from .layout import BANDW, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
 from .options import build_scenario
 from .params import Scenario
 from .simulator import Simulator, validate_torques
 
-__all__ = ["BatchSimulator"]
+__all__ = ["BatchSimulator", "max_threads"]
+
+
+def max_threads() -> int:
+    """The threads a batch can run on (numba's ``NUMBA_NUM_THREADS``: every core unless set)."""
+    return kernels.max_threads()
 
 # per-train state arrays: name -> shape without the train axis (n: the track DOFs)
 _PER_TRAIN = {
@@ -189,6 +194,11 @@ class BatchSimulator:
     @property
     def speed_mps(self) -> np.ndarray:
         return np.maximum(self._store["sc"][:, S_V], 0.0)
+
+    @property
+    def locked_time_s(self) -> np.ndarray:
+        """(B, 4) total time each wheel has been locked (s)."""
+        return self._store["wh"][:, W_LOCKED_TIME]
 
     @property
     def state(self) -> dict[str, np.ndarray]:

@@ -172,7 +172,8 @@ class HSBrakeEnv(gym.Env):
     - ``distance_weight``, ``distance_scale_m``, ``lock_weight``, ``creep_weight``, ``creep_allowance``,
       ``torque_rate_weight``, ``time_weight`` (0), ``shaping_deceleration_mps2`` (0: off),
       ``shaping_potential`` ("energy" or "speed"), ``terminate_on_lock``,
-      ``lock_termination_penalty`` (1.0): the reward and the training options of Rewards;
+      ``lock_termination_penalty`` (1.0), ``lock_termination_deceleration_mps2`` (1.0): the reward and the
+      training options of Rewards;
     - ``max_episode_s``: the time limit (Episode End);
     - ``slide_start_probability`` (0), ``slide_start_creep`` ((0.05, 0.5)): exploring starts (Starting State);
     - ``simulator_options``: any other simulator option by name (``brake_env.option_names()``);

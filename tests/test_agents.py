@@ -831,7 +831,7 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
 
 
 def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][sac] of agents/hyperparams.yml (version 1.2), a few hundred gradient steps on the full MEM env:
+    """[HSBrake-v0][sac] of agents/rl/hyperparams.yml (version 1.2), a few hundred gradient steps on the full MEM env:
     the run decides every 100 ms, trains on the braking time (the env's time weight and speed potential, no
     distance weight), validates and tests through the protocol on the standard 10 ms env, and reloads as SAC
     held for ten control steps, with the recipe's linear actor and two 128 x 128 ReLU critics."""
@@ -879,7 +879,7 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
 
 
 def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][ppo] of agents/hyperparams.yml (version 1.0), a few rollouts on the full MEM env: the run
+    """[HSBrake-v0][ppo] of agents/rl/hyperparams.yml (version 1.0), a few rollouts on the full MEM env: the run
     records the recipe's floor and RNG restore, validates, tests the chosen checkpoint and reloads as a torque
     agent whose features use the floor, with the recipe's linear actor and 256 x 256 critic."""
     out = tmp_path / "ppo"

@@ -329,3 +329,50 @@ def test_slide_start_begins_episodes_with_sliding_wheels_reproducibly_and_is_off
     assert np.array_equal(a, b)
     for _ in range(10):
         assert np.array_equal(plain.step(action)[0], off.step(action)[0])
+
+
+def test_env_config_groups_validate_round_trip_and_rebuild_the_episode():
+    """The flat keywords land in four validated groups; to_kwargs rebuilds the config; a config plus keywords
+    changes only those; episode_config() rebuilds the current episode bit for bit; every field is documented in
+    the env's docstring."""
+    import dataclasses
+
+    from brake_env.env import HSBrakeEnv
+    from brake_env.env_config import (ActuatorConfig, EnvConfig, ObservationConfig, RewardConfig, ScenarioConfig)
+
+    env = gym.make("HSBrakeFast-v0", rail=["dry", "wet"], initial_speed_mps=[20.0, 40.0], sensor_noise=0.0,
+                   time_weight=0.5, control_interval_s=0.02, simulator_options={"winkler_stiffness": 2e7})
+    cfg = env.unwrapped.config
+    assert cfg.scenario.rail == ("dry", "wet") and cfg.scenario.speed_range_mps == (20.0, 40.0)
+    assert cfg.reward.time_weight == 0.5 and cfg.actuator.control_interval_s == 0.02
+    assert dict(cfg.simulator_options) == {"winkler_stiffness": 2e7}
+    assert EnvConfig.from_kwargs(**cfg.to_kwargs()) == cfg
+    again = HSBrakeEnv(cfg, lock_weight=2.0)
+    assert again.config.reward.lock_weight == 2.0 and again.config.scenario == cfg.scenario
+    for bad, field in (({"wet_start_m": (5.0, 1.0)}, "wet_start_m"), ({"max_torque_nm": 0.5}, "max_torque_nm"),
+                       ({"sensor_noise": -1.0}, "sensor_noise"), ({"shaping_potential": "x"}, "shaping_potential"),
+                       ({"terminate_on_lock": 1}, "terminate_on_lock"), ({"track": "fem"}, "track"),
+                       ({"simulator_options": {"creep_allowance": 0.2}}, "simulator_options")):
+        with pytest.raises(ValueError, match=field):
+            EnvConfig.from_kwargs(**bad)
+    with pytest.raises(TypeError, match="unexpected keyword arguments \\['bogus'\\]"):
+        EnvConfig.from_kwargs(bogus=1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.reward.lock_weight = 3.0
+    # the episode's own config rebuilds it: the same first steps from the same seed
+    env.reset(seed=3)
+    episode = env.unwrapped.episode_config()
+    rebuilt = HSBrakeEnv(episode)
+    assert rebuilt.config.scenario.initial_speed_mps == env.unwrapped.simulator.scenario.initial_speed_mps
+    o1, _ = rebuilt.reset(seed=3)
+    o2 = env.unwrapped._observation()
+    assert np.array_equal(o1, o2)
+    a = np.array([-0.4, -0.3, -0.2, -0.1], dtype=np.float32)
+    for _ in range(20):
+        r1 = rebuilt.step(a)
+        r2 = env.step(a)
+        assert np.array_equal(r1[0], r2[0]) and r1[1] == r2[1]
+    doc = HSBrakeEnv.__doc__
+    for group in (ScenarioConfig, ObservationConfig, RewardConfig, ActuatorConfig):
+        for f in dataclasses.fields(group):
+            assert f"``{f.name}``" in doc, f.name

@@ -85,3 +85,17 @@ def test_every_command_line_parses():
     assert {"train.py", "evaluate.py", "-m"} <= seen
 
 
+
+
+def test_the_readme_tables_are_the_generated_ones():
+    """The comparison table is comparison_table() of the committed evaluation (what `python evaluate.py` writes to
+    results/evaluate/comparison.md), and the aggregate block is the aggregate's own aggregate.txt, verbatim."""
+    import json
+
+    from agents.protocol.evaluation import comparison_table
+
+    evaluation = json.loads((ROOT / "docs" / "results" / "evaluation.json").read_text())
+    table = (ROOT / "docs" / "results" / "comparison.md").read_text()
+    assert comparison_table(evaluation["rows"]) == table
+    assert table.strip() in README
+    assert (ROOT / "docs" / "learning" / "aggregate.txt").read_text().strip() in README

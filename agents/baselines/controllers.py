@@ -9,9 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from brake_env.batch_simulator import BatchSimulator
-from brake_env.kernels import max_threads
-from brake_env.layout import W_LOCKED_TIME
+from brake_env.batch_simulator import BatchSimulator, max_threads
 
 from ..base import Controller
 from .slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
@@ -64,10 +62,9 @@ def lock_flags(scenario, torques_nm, chunk_s: float = 0.05) -> np.ndarray:
     limit = scenario.numerics.max_duration_s
     locked = np.zeros(torques.shape[0], dtype=np.bool_)
     running = np.ones(torques.shape[0], dtype=np.bool_)
-    wh = batch.state["wh"]
     while running.any():
         batch.advance_steps(tb, steps, mask=running)
-        locked |= running & (wh[:, W_LOCKED_TIME].max(axis=1) > 0.0)
+        locked |= running & (batch.locked_time_s.max(axis=1) > 0.0)
         for i, sim in enumerate(batch.simulators):
             if running[i] and (locked[i] or sim.stopped or sim.time_s >= limit):
                 running[i] = False

@@ -166,7 +166,7 @@ def build_parser():
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m agents.protocol.validation AGENT --out DIR``: score any agent of evaluate.py (a baseline, or a
-    run folder) on the test set into ``DIR/test.json``, so that ``agents.aggregate`` can set it beside
+    run folder) on the test set into ``DIR/test.json``, so that ``agents.protocol.aggregate`` can set it beside
     the learned runs (a deterministic baseline is one run)."""
     import sys
 

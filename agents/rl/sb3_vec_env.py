@@ -162,7 +162,7 @@ def filtered_structure(structure: dict[str, slice], filt: FeatureFilter, n: int)
 
 
 class VecFeatureFilter(VecEnvWrapper):
-    """The policy input with the low-pass copy of :class:`agents.features.FeatureFilter` (``settings``: the
+    """The policy input with the low-pass copy of :class:`agents.rl.features.FeatureFilter` (``settings``: the
     config's ``feature_filter``), one filter per env, restarted at each episode's first observation; a
     terminal observation is filtered on from the state of its own episode."""
 

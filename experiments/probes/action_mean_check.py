@@ -11,6 +11,7 @@ percentiles. docs/learning/journal.md (version 0.9) records the figures: the shi
 on dry rail.
 """
 
+
 import sys
 
 import gymnasium as gym
@@ -19,6 +20,9 @@ import torch
 
 import brake_env  # noqa: F401  (registers the ids)
 from agents.registry import make_agent
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 2)
 
 agent = make_agent(sys.argv[1])
 env = gym.make("HSBrake-v0", initial_speed_mps=70.0, rail=sys.argv[2], irregularity="sinusoid")

@@ -18,6 +18,7 @@ seed 0); every 2 s of it (at a decision boundary) the env and the agent's state 
 
 It prints both per state, and their means. docs/learning/journal.md (sac, version 1.1) records the figures.
 """
+
 import copy
 import pickle
 import sys
@@ -31,6 +32,9 @@ import yaml
 import brake_env  # noqa: F401  (registers the ids)
 from agents.rl.loading import load
 from agents.rl.recipe import training_env_kwargs
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 1)
 
 torch.set_num_threads(1)
 path = Path(sys.argv[1])

@@ -14,6 +14,7 @@ as a function of one observation. It prints the braking distance and the locked 
 `optimal-constant` 838.1 / 1358.6 m). docs/learning/journal.md (version 0.9) records the figures.
 """
 
+
 import sys
 
 import gymnasium as gym
@@ -21,6 +22,9 @@ import numpy as np
 
 import brake_env  # noqa: F401  (registers the ids)
 from agents.rl.features import creep_features
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 2)
 
 K, P = float(sys.argv[1]), float(sys.argv[2])
 TARGET = float(sys.argv[3]) if len(sys.argv) > 3 else 0.02

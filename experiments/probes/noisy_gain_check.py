@@ -12,8 +12,12 @@ shift it runs the *stochastic* policy (gSDE, its noise redrawn every 10 steps as
 dry and wet rail (sinusoid, three episode and noise seeds each) and prints the mean braking distance, locked
 wheel-seconds and the env's return. docs/learning/journal.md (version 1.0) records the figures.
 """
+
 import sys, numpy as np, torch, gymnasium as gym, brake_env
 from agents.rl.loading import load
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 2)
 torch.set_num_threads(1)
 path = sys.argv[1]; deltas = [float(d) for d in sys.argv[2].split(",")]; shift = float(sys.argv[3]) if len(sys.argv) > 3 else 0.0
 ag = load(path); inner = ag.policy if hasattr(ag, "policy") else ag

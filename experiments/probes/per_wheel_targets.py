@@ -12,11 +12,15 @@ prints the braking distance for the fourth wheel's target at 0.5, 0.75, 1 and 1.
 wheel's target costs 1.1-2.2 %, a quarter off 0.2-0.5 %: one wheel's exploration is buried in the others'.
 """
 
+
 import gymnasium as gym
 import numpy as np
 
 import brake_env  # noqa: F401  (registers the ids)
 from agents.baselines.slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 0)
 
 
 def braking_distance(rail: str, targets: list[float], seed: int = 1, speed_mps: float = 70.0) -> float:

@@ -12,6 +12,7 @@ Measured (docs/learning/journal.md): GAIN 5 / 15 / 30 at 2 %: 1042 / 1060 / 1061
 the adhesion peak and settles into a limit cycle.
 """
 
+
 import sys
 
 import gymnasium as gym
@@ -21,6 +22,9 @@ import brake_env  # noqa: F401  (registers the ids)
 from agents.protocol.evaluation import run_episode
 from agents.rl.features import creep_features
 from experiments.torque_rate import TorqueRateAgent
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 3)
 
 GAIN, TARGET, RELEASE = (float(x) for x in sys.argv[1:4])
 

@@ -15,6 +15,7 @@ distance and the locked time per wheel at SPEED_MPS (default 70 m/s) on dry and 
 records the figures.
 """
 
+
 import math
 import sys
 
@@ -27,6 +28,9 @@ from agents.protocol.evaluation import run_episode
 from agents.rl.features import creep_features
 from experiments.torque_rate import TorqueRateAgent
 from brake_env.env import SPEED_SCALE_MPS
+from experiments.probes._usage import require_args
+
+require_args(__doc__, 1)
 
 RATE = float(sys.argv[1])
 MODE = sys.argv[2] if len(sys.argv) > 2 else "exact"
