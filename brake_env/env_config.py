@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field, fields
-from types import MappingProxyType
 from typing import Any, Mapping
 
 import numpy as np
@@ -236,7 +235,7 @@ class EnvConfig:
         if owned:
             raise ValueError(f"simulator_options has {owned}: these are arguments of the env itself; pass them "
                              f"as gymnasium.make(..., {owned[0]}=...)")
-        _set(self, simulator_options=MappingProxyType(dict(self.simulator_options)))
+        _set(self, simulator_options=dict(self.simulator_options))     # a copy: the caller's dict may change
 
     @staticmethod
     def keywords() -> dict[str, str]:
