@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,6 +45,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("results") / "evaluate", help="folder for figures and files")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--trust", action="store_true",
+                   help="also load run folders that hold pickles (made before the JSON format): they run code")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
@@ -68,7 +71,7 @@ def check_args(args: argparse.Namespace) -> None:
 
     for name in dict.fromkeys(args.agents or STANDARD_AGENTS):
         try:
-            check_agent_name(name)      # without loading a model: torch must not start before the workers fork
+            check_agent_name(name, args.trust)    # no model loaded: torch must not start before the workers fork
         except (ValueError, FileNotFoundError) as err:
             raise SystemExit(f"evaluate.py: --agents {name}: {err}") from None
 
@@ -84,14 +87,16 @@ def build_cases(args: argparse.Namespace) -> list[dict[str, Any]]:
             for k in range(n):
                 for agent in agents:
                     cases.append({"agent_name": agent, "env_id": args.env,
-                                  "env_kwargs": {"initial_speed_mps": v, "rail": rail}, "seed": args.seed + k})
+                                  "env_kwargs": {"initial_speed_mps": v, "rail": rail}, "seed": args.seed + k,
+                                  **({"trust": True} if args.trust else {})})
     return cases
 
 
 def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from brake_env.atomic_io import atomic_output
+
     keys = list(rows[0])
-    with path.open("w", newline="") as fh:
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in rows:
@@ -104,6 +109,8 @@ def draw_figures(results, rows, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+
+    from brake_env.atomic_io import atomic_output
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -131,7 +138,8 @@ def draw_figures(results, rows, out: Path) -> list[Path]:
         fig.suptitle(label, fontsize=10)
         fig.tight_layout()
         path = out / f"speeds_{label.replace(' ', '_').replace('/', '')}.png"
-        fig.savefig(path, dpi=110)
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
         plt.close(fig)
         written.append(path)
     # braking distance per agent per scenario
@@ -152,37 +160,92 @@ def draw_figures(results, rows, out: Path) -> list[Path]:
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     path = out / "braking_distance.png"
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     written.append(path)
+    return written
+
+
+def check_outputs(args: argparse.Namespace) -> tuple[Path, Path, Path]:
+    """The JSON, CSV and figure folder, each tried for writing before the first episode runs."""
+    from brake_env.atomic_io import OutputError, check_writable
+
+    json_path = args.json or args.out / "evaluation.json"
+    csv_path = args.csv or args.out / "evaluation.csv"
+    try:
+        for folder, what in ((args.out, "--out"), (json_path.parent, "--json's folder"), (csv_path.parent, "--csv's folder")):
+            check_writable(folder, what)
+    except OutputError as err:
+        raise SystemExit(f"evaluate.py: {err}") from None
+    return json_path, csv_path, args.out
+
+
+def write_outputs(args: argparse.Namespace, results: list, paths: tuple[Path, Path, Path], figures: bool) -> list[Path]:
+    """The JSON, CSV and Markdown table of ``results`` (each atomically), and the figures."""
+    from agents.protocol.evaluation import comparison_table, summarise
+    from brake_env.atomic_io import atomic_write_json, atomic_write_text
+
+    json_path, csv_path, out = paths
+    rows = summarise(results)
+    atomic_write_json(json_path, {"env": args.env, "rows": rows, "episodes": [r.row() for r in results]})
+    write_csv(rows, csv_path)
+    atomic_write_text(out / "comparison.md", comparison_table(rows))
+    written = [json_path, csv_path, out / "comparison.md"]
+    if figures:
+        written += draw_figures(results, rows, out)
     return written
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     sys.path.insert(0, str(ROOT))
-    from agents.protocol.evaluation import comparison_table, evaluate_case, format_table, summarise
+    from agents.protocol.evaluation import EpisodeResult, format_table, evaluate_case, summarise
+    from brake_env.atomic_io import OutputError, describe
     from brake_env.studies.runner import run_cases
 
     check_args(args)
+    paths = check_outputs(args)
     t0 = time.perf_counter()
     cases = build_cases(args)
-    results = run_cases(evaluate_case, cases, args.jobs, not args.no_progress, "episodes")
-    rows = summarise(results)
-    print(format_table(rows))
-    out = args.out
-    json_path = args.json or out / "evaluation.json"
-    csv_path = args.csv or out / "evaluation.csv"
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps({"env": args.env, "rows": rows, "episodes": [r.row() for r in results]}, indent=1))
-    write_csv(rows, csv_path)
-    out.mkdir(parents=True, exist_ok=True)
-    md_path = out / "comparison.md"
-    md_path.write_text(comparison_table(rows))
-    written = [json_path, csv_path, md_path]
-    if not args.no_figures:
-        written += draw_figures(results, rows, out)
-    print(f"\nwrote {', '.join(str(p) for p in written)}")
+    # each finished episode is appended to OUT/episodes.jsonl as it finishes: a crash loses at most one
+    finished: dict[int, EpisodeResult] = {}
+    log_path = paths[2] / "episodes.jsonl"
+    log = log_path.open("w")
+
+    def keep(i: int, result: EpisodeResult) -> None:
+        finished[i] = result
+        try:
+            log.write(json.dumps({"case": i, **result.row()}) + "\n")
+            log.flush()
+            os.fsync(log.fileno())
+        except OSError as err:
+            raise OutputError(err.errno, f"cannot write {log_path}: {describe(err)}") from None
+
+    try:
+        results = run_cases(evaluate_case, cases, args.jobs, not args.no_progress, "episodes", on_result=keep)
+    except KeyboardInterrupt:
+        log.close()
+        done = [finished[i] for i in sorted(finished)]
+        if done:
+            try:
+                written = write_outputs(args, done, paths, figures=False)
+            except OutputError as err:
+                raise SystemExit(f"evaluate.py: interrupted, and {err}") from None
+            print(f"\nevaluate.py: interrupted after {len(done)} of {len(cases)} episodes; the finished ones are in "
+                  f"{', '.join(str(p) for p in written)} and {log_path}", file=sys.stderr)
+        else:
+            print(f"\nevaluate.py: interrupted before any of {len(cases)} episodes finished", file=sys.stderr)
+        return 130
+    except OutputError as err:
+        raise SystemExit(f"evaluate.py: {err}") from None
+    log.close()
+    print(format_table(summarise(results)))
+    try:
+        written = write_outputs(args, results, paths, not args.no_figures)
+    except OutputError as err:
+        raise SystemExit(f"evaluate.py: {err}") from None
+    print(f"\nwrote {', '.join(str(p) for p in written)} ({log_path}: each episode as it finished)")
     print(f"({len(results)} episodes in {time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -76,25 +76,33 @@ def _is_path(name: str) -> bool:
     return Path(name).exists() or "/" in name or name.endswith(".zip")
 
 
-def check_agent_name(name: str) -> None:
+def check_agent_name(name: str, trust: bool = False) -> None:
     """Raise ValueError / FileNotFoundError for a name :func:`make_agent` would refuse, without
-    building the agent (no model is loaded, so no torch state exists before worker processes fork)."""
+    building the agent (no model is loaded, so no torch state exists before worker processes fork): a run's
+    config, model archive and normalisation are read and checked (a corrupt one is a one-line error naming it)."""
     if name in FIXED_NAMES:
         return
     if name.startswith("constant:"):
         make_agent(name)              # cheap: it only parses the torque
         return
     if _is_path(name):
-        from .rl.loading import resolve_model
+        from .rl.loading import _zip_data, read_run_config, resolve_model
+        from .rl.normalization import load_normalization
 
-        resolve_model(Path(name))
+        model, run, norm = resolve_model(Path(name))
+        if (run / "config.yml").exists():
+            read_run_config(run / "config.yml")
+        _zip_data(model)
+        if norm is not None:
+            load_normalization(norm, trust=trust)
         return
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")
 
 
-def make_agent(name: str) -> Agent:
+def make_agent(name: str, trust: bool = False) -> Agent:
     """constant:10000, optimal-constant, optimal-constant-dry, wsp, slip-pi, creep-oracle, ppo, sac, learned, or a
-    run folder (its protocol-chosen checkpoint) or a saved model's path."""
+    run folder (its protocol-chosen checkpoint) or a saved model's path; ``trust``: also load a run that holds
+    pickles (they run code)."""
     if name.startswith("constant:"):
         try:
             torque = float(name.split(":", 1)[1])
@@ -114,5 +122,5 @@ def make_agent(name: str) -> Agent:
     if _is_path(name):
         from .rl.loading import load
 
-        return load(Path(name))       # a missing path raises FileNotFoundError naming it
+        return load(Path(name), trust=trust)     # a missing path raises FileNotFoundError naming it
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")

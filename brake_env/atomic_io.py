@@ -23,6 +23,9 @@ __all__ = ["OutputError", "atomic_output", "atomic_write_text", "atomic_write_by
 class OutputError(OSError):
     """A file could not be written (or a folder cannot be): the message names it and says why, in one line."""
 
+    def __str__(self) -> str:
+        return str(self.strerror)
+
 
 def describe(err: OSError) -> str:
     """The cause of an OS error in words ("no space left on the device", "permission denied", ...)."""

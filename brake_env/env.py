@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .env_config import (ENV_OWNED_OPTIONS, IRREGULARITY_CHOICES, RAIL_CHOICES, SHAPING_POTENTIALS, EnvConfig,
+from .env_config import (IRREGULARITY_CHOICES, RAIL_CHOICES, EnvConfig,
                          check_irregularity, check_rail, check_speed)
 from .options import build_scenario
 from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_adhesion

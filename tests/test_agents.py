@@ -140,7 +140,7 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
     out, stdout = _train(tmp_path, "ppo", 512, "--set", "n_steps=64", "--set", "batch_size=64",
                          "--set", "checkpoint_freq=256", "--set", "eval_freq=256", "--set", "n_envs=2")
     assert "trained ppo" in stdout
-    for name in ("model.zip", "vecnormalize.pkl", "config.yml", "command.txt", "commit.txt", "training.json"):
+    for name in ("model.zip", "vecnormalize.json", "config.yml", "command.txt", "commit.txt", "training.json"):
         assert (out / name).exists(), name
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert list((out / "tb").iterdir())
@@ -162,7 +162,7 @@ def test_ppo_training_end_to_end_save_reload_and_resume(tmp_path):
         assert np.array_equal(load(model).bind(env).predict(obs)[0], action)
     # a finished run resumes from its final model to a larger --timesteps, with its own config
     out2, stdout2 = _train(tmp_path, "ppo", 1024, "--resume")
-    assert "resuming from model.zip at 512 steps" in stdout2
+    assert "resuming from the final model at 512 steps" in stdout2
     assert json.loads((out / "training.json").read_text())["timesteps"] >= 1024
     # ... and as finished to the same --timesteps, writing nothing
     before = (out / "model.zip").stat().st_mtime_ns
@@ -180,7 +180,7 @@ def _replay_pair(out):
     cfg = yaml.safe_load((out / "config.yml").read_text())["hyperparameters"]
     kwargs = {"initial_speed_mps": 40.0, "rail": "wet"}
     venv = make_training_env("HSBrakeFast-v0", cfg, 7, training=False, n_envs=1, env_kwargs=kwargs,
-                             normalize_path=out / "vecnormalize.pkl")
+                             normalize_path=out / "vecnormalize.json")
     env = gym.make("HSBrakeFast-v0", **kwargs)
     agent.bind(env)
     return agent, venv, env, venv.reset(), env.reset(seed=7)[0]
@@ -200,7 +200,7 @@ def test_train_refuses_bad_arguments_and_never_destroys_a_run(tmp_path):
     assert "--algo ppo, not sac" in _train_fails(tmp_path, ["--algo", "sac", "--timesteps", "100", "--resume", *base])
     assert "--env HSBrakeFast-v0, not HSBrake-v0" in _train_fails(
         tmp_path, ["--algo", "ppo", "--timesteps", "100", "--resume", "--env", "HSBrake-v0", "--out", str(run)])
-    assert "neither a checkpoint nor a model.zip" in _train_fails(
+    assert "no complete state to continue from" in _train_fails(
         tmp_path, ["--algo", "ppo", "--timesteps", "100", "--resume", *base])
     assert "--timesteps 0" in _train_fails(tmp_path, ["--algo", "ppo", "--timesteps", "0", *base])
     assert "not empty" in _train_fails(tmp_path, ["--algo", "ppo", "--timesteps", "100", *base])
@@ -497,7 +497,7 @@ def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
         commit = (run / "commit.txt").read_text().strip()
         assert len(commit) == 40 and "uncommitted" not in commit
         best = json.loads((run / "eval" / "validation.json").read_text())["best"]["model"]
-        norm = best.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl")
+        norm = best.replace("model_", "model_vecnormalize_").replace(".zip", ".json")
         files = {str(f.relative_to(run)) for f in run.rglob("*") if f.is_file()}
         assert files == {"config.yml", "command.txt", "commit.txt", "test.json", "eval/validation.json",
                          f"eval/{best}", f"eval/{norm}"}
@@ -814,8 +814,6 @@ def test_feature_filter_recipe_reloads_with_the_training_stacks_inputs(tmp_path)
                          "--set", "n_envs=2", "--set", "protocol=null", "--set", "creep_saturation=0.02",
                          "--set", "feature_filter={time_constant_s: [0.05, 0.5]}", "--set", "creep_floor_mps=0.1")
     assert "trained learned" in stdout
-    from agents.rl.recipe import make_training_env
-
     agent, venv, env, obs_t, obs = _replay_pair(out)
     assert agent.policy.creep_floor_mps == 0.1          # the reloaded agent reads the run's floor
     state = None

@@ -99,7 +99,7 @@ def _goal_rows(distances):
 
 
 def test_acceptance_checks_judge_each_criterion_on_the_rows():
-    from agents.protocol.acceptance import check_acceptance, main
+    from agents.protocol.acceptance import check_acceptance
 
     scen = ["70 m/s dry", "70 m/s wet", "70 m/s change"]
     ref = {("slip-pi", s): 1090.0 for s in scen} | {("creep-oracle", s): d for s, d in zip(scen, (1020.0, 1010.0, 1080.0))}

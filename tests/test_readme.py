@@ -77,6 +77,8 @@ def test_every_command_line_parses():
             from agents.registry import check_agent_name
 
             check_agent_name(protocol_parser().parse_args(args[3:]).agent)
+        elif args[1:3] == ["-m", "agents.rl.normalization"]:
+            assert "--trust" in args
         elif args[1].startswith("benchmarks/"):
             assert (ROOT / args[1]).exists(), line
         else:

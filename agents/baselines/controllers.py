@@ -101,23 +101,30 @@ def optimal_constant_torque(scenario, tolerance_nm: float = 10.0, high_nm: float
 
 
 def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float:
-    """``compute()``, kept on disk under ``key`` in ``$HSBRAKE_CACHE/filename`` (a JSON object)."""
-    path = _cache_dir() / filename
-    cache: dict[str, float] = {}
+    """``compute()``, kept on disk as one file per key, ``$HSBRAKE_CACHE/NAME/KEY.json`` (NAME: ``filename``
+    without its suffix), written atomically: concurrent searches of different keys lose nothing, and a reader never
+    sees half an entry. An entry that is not a finite number is recomputed with a warning naming it, and
+    rewritten; a cache that cannot be written is warned about and the search's result used as it is."""
+    import math
+    import warnings
+
+    from brake_env.atomic_io import OutputError, atomic_write_json
+
+    path = _cache_dir() / Path(filename).stem / f"{key}.json"
     if use_cache and path.exists():
         try:
-            cache = json.loads(path.read_text())
-        except (OSError, ValueError):
-            cache = {}
-        if key in cache:
-            return float(cache[key])
+            value = json.loads(path.read_text())["value"]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"value {value!r} is not a finite number")
+            return float(value)
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            warnings.warn(f"{path}: corrupt cache entry ({err}); searching again and rewriting it", stacklevel=2)
     value = float(compute())
     if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        cache[key] = value
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(cache, indent=0))
-        tmp.replace(path)
+        try:
+            atomic_write_json(path, {"value": value})
+        except OutputError as err:
+            warnings.warn(f"{err}; the result is not cached", stacklevel=2)
     return value
 
 

@@ -162,8 +162,10 @@ def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
     ax.set_ylabel("distance over the adhesion limit (%)\nIQM, 95 % CI (validation set)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    from brake_env.atomic_io import atomic_output
+
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
     return path
 
@@ -203,14 +205,19 @@ def main(argv: list[str] | None = None) -> int:
             groups[name] = load_runs(folders)
         except (FileNotFoundError, ValueError) as err:
             raise SystemExit(f"python -m agents.protocol.aggregate: {name}: {err}") from None
+    from brake_env.atomic_io import OutputError, atomic_write_json, atomic_write_text, check_writable
+
+    try:
+        check_writable(args.out, "--out")
+    except OutputError as err:
+        raise SystemExit(f"python -m agents.protocol.aggregate: {err}") from None
     rows = aggregate(groups, args.reps)
     table = format_table(rows)
     print(table)
     data = curves(groups)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "aggregate.json").write_text(json.dumps(json_safe({"rows": rows, "curves": data}), indent=1))
+    atomic_write_json(args.out / "aggregate.json", json_safe({"rows": rows, "curves": data}))
     # the printed table as well, so that the committed text can never lag behind the json
-    (args.out / "aggregate.txt").write_text(table + "\n")
+    atomic_write_text(args.out / "aggregate.txt", table + "\n")
     written = [args.out / "aggregate.json", args.out / "aggregate.txt"]
     if data:
         written.append(plot_curves(data, args.out / "learning_curves.png"))

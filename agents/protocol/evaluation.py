@@ -102,15 +102,16 @@ def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5, measure: 
 
 
 def evaluate_case(agent_name: str, env_id: str, env_kwargs: dict[str, Any], seed: int,
-                  record_every: int = 5) -> EpisodeResult:
-    """One (agent, scenario, seed) case, built from names: picklable for process pools."""
+                  record_every: int = 5, trust: bool = False) -> EpisodeResult:
+    """One (agent, scenario, seed) case, built from names: picklable for process pools (``trust``: see
+    :func:`agents.registry.make_agent`)."""
     import brake_env  # noqa: F401  (registers the ids in worker processes)
 
     from ..registry import make_agent
 
     env = gym.make(env_id, **env_kwargs)
     try:
-        return run_episode(env, make_agent(agent_name), seed, record_every)
+        return run_episode(env, make_agent(agent_name, trust=trust), seed, record_every)
     finally:
         env.close()
 

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from brake_env.atomic_io import atomic_write_json
+
 from .aggregate import json_safe, mean_pct
 from .suites import ENV_ID, TEST, VALIDATION
 
@@ -79,9 +81,32 @@ class ProtocolCallback(BaseCallback):
         self.curve: dict[str, Any] = {"timesteps": [], "scenarios": None, "over_limit_pct": [], "best": None}
         saved = self.folder / "validation.json"
         if saved.exists():                       # a resumed run (train.py refuses a fresh run in a used folder)
-            self.curve = json.loads(saved.read_text())
+            try:
+                self.curve = json.loads(saved.read_text())
+                self.curve["timesteps"], self.curve["over_limit_pct"]
+            except (OSError, ValueError, KeyError, TypeError):
+                raise ValueError(f"{saved}: not a validation curve (corrupt or truncated)") from None
             if self.curve["timesteps"]:
                 self._last = int(self.curve["timesteps"][-1])
+
+    def resume_at(self, steps: int) -> None:
+        """A run resumed from ``steps``: validations after it belong to a state that no longer counts (their
+        checkpoints may be gone), so the curve and the best restart from there."""
+        c = self.curve
+        keep = [k for k, t in enumerate(c["timesteps"]) if t <= steps]
+        c["timesteps"] = [c["timesteps"][k] for k in keep]
+        c["over_limit_pct"] = [c["over_limit_pct"][k] for k in keep]
+        if c.get("best") is not None and c["best"]["timesteps"] > steps:
+            rows = [(overall_mean_pct([[v] for v in c["over_limit_pct"][k]]), c["timesteps"][k])
+                    for k in range(len(keep))]
+            rows = [r for r in rows if (self.folder / f"model_{r[1]}_steps.zip").exists()]
+            if rows:
+                score, t = min(rows)
+                c["best"] = {"timesteps": t, "mean_over_limit_pct": json_safe(score), "model": f"model_{t}_steps.zip",
+                             "env": self.env_id}
+            else:
+                c["best"] = None
+        self._last = c["timesteps"][-1] if c["timesteps"] else 0
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= self.eval_freq:
@@ -96,13 +121,11 @@ class ProtocolCallback(BaseCallback):
     def evaluate(self) -> None:
         from ..rl.loading import load
 
-        self.folder.mkdir(parents=True, exist_ok=True)
+        from ..rl.checkpoints import checkpoint_paths, save_state
+
         steps = int(self.num_timesteps)
-        path = self.folder / f"model_{steps}_steps.zip"
-        self.model.save(path)
-        norm = self.model.get_vec_normalize_env()
-        if norm is not None:
-            norm.save(str(self.folder / f"model_vecnormalize_{steps}_steps.pkl"))
+        path, norm_path = checkpoint_paths(self.folder, steps)
+        save_state(self.model, path, norm_path)
         saved = _rng_states() if self.restore_rng else None
         res = evaluate_cases(load(path), self.cases, self.env_id)        # load() re-seeds the global RNGs
         if saved is not None:
@@ -119,10 +142,11 @@ class ProtocolCallback(BaseCallback):
             c["best"] = {"timesteps": steps, "mean_over_limit_pct": score, "model": path.name, "env": self.env_id}
         for old in superseded - {c["best"]["timesteps"], steps}:    # only the best and the latest are kept
             self._remove(old)
-        (self.folder / "validation.json").write_text(json.dumps(json_safe(c), indent=1))
+        atomic_write_json(self.folder / "validation.json", json_safe(c))
 
     def _remove(self, steps: int) -> None:
-        for name in (f"model_{steps}_steps.zip", f"model_vecnormalize_{steps}_steps.pkl"):
+        for name in (f"model_{steps}_steps.zip", f"model_vecnormalize_{steps}_steps.json",
+                     f"model_vecnormalize_{steps}_steps.pkl"):
             (self.folder / name).unlink(missing_ok=True)
 
 
@@ -151,7 +175,7 @@ def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | 
     model = out / "eval" / best["model"]
     res = evaluate_cases(load(model), (cases or TEST)[:limit], best.get("env", ENV_ID))
     res.update({"checkpoint": f"eval/{best['model']}", "timesteps": best["timesteps"]})
-    (out / "test.json").write_text(json.dumps(res, indent=1))
+    atomic_write_json(out / "test.json", res)
     return res
 
 
@@ -171,16 +195,21 @@ def main(argv: list[str] | None = None) -> int:
     import sys
 
     args = build_parser().parse_args(argv)
+    from brake_env.atomic_io import OutputError, check_writable
+
     from ..registry import make_agent
 
+    try:
+        check_writable(args.out)
+    except OutputError as err:
+        raise SystemExit(f"python -m agents.protocol.validation: --out: {err}") from None
     try:
         agent = make_agent(args.agent)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"python -m agents.protocol.validation: {args.agent}: {err}") from None
     res = evaluate_cases(agent, TEST)
     res.update({"agent": args.agent})
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "test.json").write_text(json.dumps(res, indent=1))
+    atomic_write_json(args.out / "test.json", res)
     n = sum(len(eps) for eps in res["over_limit_pct"])
     print(f"{args.agent}: {n} test episodes, mean distance over the adhesion limit "
           f"{overall_mean_pct(res['over_limit_pct']):+.2f} %; {args.out / 'test.json'}", file=sys.stdout)

@@ -162,7 +162,7 @@ class HeldAgent(Agent):
     what the training env did inside one control interval. ``state`` is (steps into the episode, held actions,
     the policy's state), restarted at ``episode_start``."""
 
-    def __init__(self, policy: RLAgent, interval_s: float) -> None:
+    def __init__(self, policy: Agent, interval_s: float) -> None:
         self.policy = policy
         self.interval_s = float(interval_s)
         self.name = policy.name

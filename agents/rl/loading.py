@@ -1,8 +1,18 @@
-"""Stable-baselines3 policies loaded from a run folder, behind the common predict protocol."""
+"""Stable-baselines3 policies loaded from a run folder, behind the common predict protocol, without running code.
+
+SB3's model zip holds the weights (loaded by torch with ``weights_only``) and a JSON of settings in which some
+entries are cloudpickled (spaces, the policy class and keywords, schedules, buffers): unpickling them would run
+whatever code they name. :func:`load_model` rebuilds every such entry from the run's ``config.yml`` instead
+(the policy's spaces from the recipe's training stack, its class and keywords from the recipe, the schedules as
+constants for acting), so nothing in the zip is unpickled; a zip with a pickled entry it does not know is refused
+unless ``trust=True``. The normalisation statistics are JSON (:mod:`agents.rl.normalization`). A truncated or
+malformed file is a :class:`CorruptFileError` naming it.
+"""
 
 from __future__ import annotations
 
-import pickle
+import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -12,17 +22,97 @@ import yaml
 from ..base import Agent
 from .actions import CreepTargetAgent, HeldAgent, share_action
 from .features import FeatureFilter, check_floor, check_saturation, policy_features, with_creep_estimate
+from .normalization import CorruptFileError, UnsafeFileError, load_normalization, normalization_beside
 from .sb3_vec_env import filtered_structure
 
-__all__ = ["RLAgent", "load", "resolve_model", "chosen_checkpoint", "INFERENCE_OBJECTS"]
+__all__ = ["RLAgent", "load", "load_model", "resolve_model", "chosen_checkpoint", "read_run_config",
+           "CorruptFileError", "UnsafeFileError"]
 
 
 def _no_schedule(progress_remaining: float) -> float:
     return 0.0
 
 
-# what a model loaded for acting needs in place of the training schedules SB3 pickles into its zip
-INFERENCE_OBJECTS = {"learning_rate": 0.0, "lr_schedule": _no_schedule, "clip_range": _no_schedule}
+# entries of SB3's zip that acting (or resuming, with the schedules from the config) does not need: rebuilt empty
+_EMPTY = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer",
+          "rollout_buffer_class", "replay_buffer_class")
+
+
+def read_run_config(path: Path) -> dict[str, Any]:
+    """A run's ``config.yml`` (safe YAML); a :class:`CorruptFileError` naming it if it is not a run's config."""
+    try:
+        cfg = yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise CorruptFileError(f"{path}: not a readable run config ({type(err).__name__})") from None
+    if not isinstance(cfg, dict) or not isinstance(cfg.get("hyperparameters", {}), dict):
+        raise CorruptFileError(f"{path}: not a run config (a mapping with algo, env and hyperparameters)")
+    return cfg
+
+
+def _zip_data(path: Path) -> dict[str, Any]:
+    """The settings JSON of an SB3 model zip, checking the archive whole (a truncated zip fails here)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+            if bad is not None:
+                raise CorruptFileError(f"{path}: corrupt model file (member {bad} fails its checksum)")
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, EOFError, OSError) as err:
+        if isinstance(err, FileNotFoundError):
+            raise
+        raise CorruptFileError(f"{path}: corrupt or truncated model file ({type(err).__name__})") from None
+    if not isinstance(data, dict):
+        raise CorruptFileError(f"{path}: corrupt model file (its settings are not a mapping)")
+    return data
+
+
+def _policy_spaces(env_id: str, hyper: dict[str, Any]):
+    """The observation and action spaces a run's policy sees: its training stack's, built once without
+    normalisation (which changes no space)."""
+    from .recipe import make_training_env
+
+    cfg = {k: v for k, v in hyper.items() if k != "normalize"}
+    venv = make_training_env(env_id, cfg, seed=0, training=False, n_envs=1, env_kwargs=cfg.get("env_kwargs", {}))
+    try:
+        return venv.observation_space, venv.action_space
+    finally:
+        venv.close()
+
+
+def load_model(algo: str, model_path: Path, hyper: dict[str, Any], env_id: str, env: Any = None,
+               schedules: dict[str, Any] | None = None, trust: bool = False, device: str = "cpu"):
+    """The SB3 model of a run's zip, every pickled entry rebuilt from the recipe ``hyper`` (see the module
+    docstring): for acting (``env`` None, the schedules constant) or for resuming a run (``env`` its training
+    env, ``schedules`` the config's learning rate and clip range)."""
+    from .recipe import algo_class, policy_kwargs_from
+
+    model_path = Path(model_path)
+    cls = algo_class(algo)
+    data = _zip_data(model_path)
+    pickled = {k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v}
+    spaces = (env.observation_space, env.action_space) if env is not None else _policy_spaces(env_id, hyper)
+    policy = hyper.get("policy", "MlpPolicy")
+    kwargs = policy_kwargs_from(hyper.get("policy_kwargs") or {})
+    if algo == "sac":                               # SB3's off-policy algorithms store use_sde in the keywords
+        kwargs["use_sde"] = bool(hyper.get("use_sde", False))
+    rebuilt: dict[str, Any] = {k: None for k in _EMPTY}
+    rebuilt.update(policy_class=cls.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy,
+                   policy_kwargs=kwargs, observation_space=spaces[0], action_space=spaces[1],
+                   learning_rate=0.0, lr_schedule=_no_schedule, clip_range=_no_schedule,
+                   train_freq=hyper.get("train_freq", 1))
+    rebuilt.update(schedules or {})
+    unknown = sorted(pickled - set(rebuilt))
+    if unknown and not trust:
+        raise UnsafeFileError(f"{model_path}: holds pickled entries {unknown} that loading would run as code; "
+                              f"load it with trust=True (evaluate.py --trust) only if you trust its origin")
+    objects = {k: v for k, v in rebuilt.items() if k in pickled}
+    try:
+        return cls.load(model_path, env=env, device=device, custom_objects=objects)
+    except (zipfile.BadZipFile, EOFError, KeyError, RuntimeError) as err:
+        raise CorruptFileError(f"{model_path}: corrupt model file ({type(err).__name__}: "
+                               f"{str(err).splitlines()[0][:120] if str(err) else ''})") from None
 
 
 def chosen_checkpoint(run: Path) -> Path | None:
@@ -40,12 +130,13 @@ def chosen_checkpoint(run: Path) -> Path | None:
 
 
 def resolve_model(path: Path, which: str = "model") -> tuple[Path, Path, Path | None]:
-    """(model .zip, run folder, normalisation .pkl or None) of a run folder or any model a run wrote.
+    """(model .zip, run folder, normalisation file or None) of a run folder or any model a run wrote.
 
     A run folder means its protocol-chosen checkpoint where it has one (RUN/eval/model_N_steps.zip with
-    RUN/eval/model_vecnormalize_N_steps.pkl), else its final model (RUN/model.zip, RUN/vecnormalize.pkl); a
-    model file is itself: RUN/checkpoints/model_N_steps.zip (RUN/checkpoints/model_vecnormalize_N_steps.pkl),
-    RUN/eval/best_model.zip (RUN/eval/best_vecnormalize.pkl)."""
+    RUN/eval/model_vecnormalize_N_steps.json), else its final model (RUN/model.zip, RUN/vecnormalize.json); a
+    model file is itself: RUN/checkpoints/model_N_steps.zip (RUN/checkpoints/model_vecnormalize_N_steps.json),
+    RUN/eval/best_model.zip (RUN/eval/best_vecnormalize.json). A normalisation saved before the JSON format is
+    the ``.pkl`` of the same name."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"agent {str(path)!r}: no such run folder or model file")
@@ -60,24 +151,17 @@ def resolve_model(path: Path, which: str = "model") -> tuple[Path, Path, Path | 
         if (candidate / "config.yml").exists():
             run = candidate
             break
-    stem = model.stem
-    if stem.startswith("model_") and stem.endswith("_steps"):              # a checkpoint
-        norm = model.parent / f"model_vecnormalize_{stem[len('model_'):]}.pkl"
-    elif stem == "best_model":
-        norm = model.parent / "best_vecnormalize.pkl"
-    else:
-        norm = model.parent / "vecnormalize.pkl"
-    return model, run, (norm if norm.exists() else None)
+    return model, run, normalization_beside(model)
 
 
-def load(path: str | Path, which: str = "model"):
+def load(path: str | Path, which: str = "model", trust: bool = False):
     """Any model a training run wrote, as an agent with ``predict()``: a run folder (its protocol-chosen
     checkpoint, else its final model), a checkpoint, or ``eval/best_model.zip``; with its run's feature transform and the
     observation normalisation saved beside it (see :class:`RLAgent`). A run whose policy sets creep
     targets (``action: creep_target``) comes with its inner loop, and one whose
     policy decides every ``decision_interval_s`` holds each decision that long, so that every agent speaks
     torques on the standard env."""
-    agent = RLAgent(path, which)
+    agent = RLAgent(path, which, trust)
     if agent.decision_interval_s is not None:         # a torque policy (checked in RLAgent)
         return HeldAgent(agent, agent.decision_interval_s)
     if agent.action == "creep_target":
@@ -88,25 +172,28 @@ def load(path: str | Path, which: str = "model"):
 class RLAgent(Agent):
     """A saved PPO or SAC model with its observation normalisation and feature transform.
 
-    ``path``: a run folder (model.zip, vecnormalize.pkl, config.yml) or any model .zip the run wrote
+    ``path``: a run folder (config.yml and its chosen checkpoint or model.zip) or any model .zip the run wrote
     (checkpoints/model_N_steps.zip, eval/best_model.zip): the run's config.yml is found beside it or
     one folder up, and the normalisation saved with that model is used. The observation goes through
     the same steps as in training: creep features (if configured), their low-pass copy
     (``feature_filter``, whose per-env filter is the predict ``state``, restarted at ``episode_start``), then
     the saved VecNormalize statistics (frozen); a policy with one action for the four wheels
-    (``shared_action``) has it repeated for each.
+    (``shared_action``) has it repeated for each. ``trust``: also load a legacy pickled normalisation, or a
+    model zip with pickled entries the safe loader does not know (both would run code).
     """
 
-    def __init__(self, path: str | Path, which: str = "model") -> None:
+    def __init__(self, path: str | Path, which: str = "model", trust: bool = False) -> None:
         from .recipe import algo_class, check_decision_interval
 
         model_path, folder, norm_path = resolve_model(Path(path), which)
         cfg_path = folder / "config.yml"
-        cfg = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else {}
+        if not cfg_path.exists():
+            raise FileNotFoundError(f"{model_path}: no config.yml beside it or one folder up (a run folder's model)")
+        cfg = read_run_config(cfg_path)
         hyper = cfg.get("hyperparameters") or {}
-        self.algo = cfg.get("algo") or ("sac" if "sac" in model_path.name.lower() else "ppo")
+        self.algo = cfg.get("algo")
         try:
-            model_cls = algo_class(self.algo)
+            algo_class(self.algo)
         except ValueError as err:
             raise ValueError(f"{cfg_path}: {err}") from None
         self.features = hyper.get("features")
@@ -115,15 +202,14 @@ class RLAgent(Agent):
         self.hyper = hyper
         self.action = hyper.get("action", "torque")
         self.shared_action = bool(hyper.get("shared_action", False))
-        # the zip's cloudpickled schedules are training state: replaced here, so loading never unpickles them
-        self.model = model_cls.load(model_path, device="cpu", custom_objects=INFERENCE_OBJECTS)
+        self.model = load_model(self.algo, model_path, hyper, cfg.get("env", "HSBrake-v0"), trust=trust)
         self._lean = _lean_policy(self.model)
-        self.obs_rms = None
+        self.obs_mean = None
         if norm_path is not None:
-            with norm_path.open("rb") as fh:
-                vn = pickle.load(fh)
-            if getattr(vn, "norm_obs", False):
-                self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
+            stats = load_normalization(norm_path, trust=trust)
+            if stats.norm_obs:
+                self.obs_mean, self.obs_var = stats.obs_mean.astype(np.float64), stats.obs_var.astype(np.float64)
+                self.clip_obs, self.epsilon = stats.clip_obs, stats.epsilon
         elif (hyper.get("normalize") or {}).get("norm_obs"):
             raise FileNotFoundError(f"{model_path}: its run normalises observations, but no normalisation was saved "
                                     f"with this model (looked for it beside it)")
@@ -176,8 +262,8 @@ class RLAgent(Agent):
             obs = out[0] if obs.ndim == 1 else out
         else:
             state = None
-        if self.obs_rms is not None:
-            obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+        if self.obs_mean is not None:
+            obs = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)
         return obs, state
 

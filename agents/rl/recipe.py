@@ -15,7 +15,6 @@ __all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "Pr
            "VEC_ENVS", "ACTIONS", "LinearSchedule", "ConstantSchedule", "schedule_from", "algo_class", "CREEP_FEATURE_OPTIONS",
            "RECIPE_KEYS", "check_decision_interval"]
 
-import gymnasium as gym
 
 
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
@@ -165,7 +164,8 @@ def training_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: bool, n_envs: int | None = None,
-                      env_kwargs: dict[str, Any] | None = None, normalize_path: Path | None = None):
+                      env_kwargs: dict[str, Any] | None = None, normalize_path: Path | None = None,
+                      trust: bool = False):
     """The SB3 VecEnv of a run: the batched simulation (``vec_env: batched``, default; one parallel
     call steps every env), or ``dummy`` / ``subproc``; with episode statistics (VecMonitor), creep targets
     (``action: creep_target``), the creep features (``features: creep``), their low-pass copy
@@ -217,9 +217,10 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     if cfg.get("shared_action", False):
         venv = VecSharedAction(venv)
     norm = dict(cfg.get("normalize", {}))
-    if normalize_path is not None:
-        venv = VecNormalize.load(str(normalize_path), venv)
-        venv.training = training
+    if normalize_path is not None:                   # a resumed run: its saved statistics (JSON; a pickle with trust)
+        from .normalization import apply_normalization, load_normalization
+
+        venv = apply_normalization(load_normalization(normalize_path, trust=trust), venv, training)
         if not training:
             venv.norm_reward = False
         return venv
@@ -240,10 +241,11 @@ class SaveNormalization(BaseCallback):
         self.path = Path(path)
 
     def _on_step(self) -> bool:
+        from .normalization import save_normalization
+
         norm = self.model.get_vec_normalize_env()
         if norm is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            norm.save(str(self.path))
+            save_normalization(norm, self.path)
         return True
 
 

@@ -8,17 +8,21 @@ file or a run's own ``config.yml``, ``--set key=value`` to override one). The ru
 config (``config.yml``), the command line that rebuilds it (``command.txt``: ``python train.py ...`` with
 relative paths), the commit (``commit.txt``), TensorBoard logs (``tb/``), checkpoints with their observation
 normalisation (``checkpoints/``), the protocol's validation curve and chosen checkpoint (``eval/``) and test
-score (``test.json``); the final model is ``model.zip`` with ``vecnormalize.pkl`` beside it. ``initial_action``
-in the config starts the policy's mean action there (below the lock threshold). ``--resume`` continues an
-interrupted run from its latest checkpoint, so an interruption loses at most one checkpoint interval.
+score (``test.json``); the final model is ``model.zip`` with ``vecnormalize.json`` beside it, and
+``training.json``, written last, records that the run finished. Every file is written atomically, so a kill at
+any moment leaves the last complete state. ``initial_action`` in the config starts the policy's mean action
+there (below the lock threshold). Ctrl-C or SIGTERM saves a checkpoint and prints the command that continues;
+``--resume`` continues from the newest complete, loadable state (the final model, else the latest checkpoint
+with its normalisation), says which, and refuses rather than restart from zero.
 ``--seeds`` trains several seeds side by side (local processes or a Ray cluster), each an ordinary run.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import os
+import signal
 import shlex
 import subprocess
 import sys
@@ -115,38 +119,31 @@ def git_commit() -> str:
         return "unknown"
 
 
-def latest_checkpoint(folder: Path) -> tuple[Path, Path | None, int] | None:
-    ckpts = sorted(folder.glob("checkpoints/model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
-    if not ckpts:
-        return None
-    last = ckpts[-1]
-    steps = int(last.stem.split("_")[-2])
-    norm = folder / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
-    return last, (norm if norm.exists() else None), steps
+def plan_resume(out: Path, args: argparse.Namespace):
+    """What --resume continues from: the newest complete, loadable state of the run (its final model when
+    ``training.json`` says it finished, else the latest checkpoint whose normalisation loads too), as a
+    :class:`agents.rl.checkpoints.SavedState`, and a line saying which. Checks everything before anything is
+    written, and refuses instead of restarting from zero or with reset statistics."""
+    from ..rl.checkpoints import complete_states, describe_state
+    from ..rl.loading import CorruptFileError, read_run_config
 
-
-def plan_resume(out: Path, args: argparse.Namespace) -> tuple[Path, Path | None, int]:
-    """What --resume continues from: (model, normalisation, steps done). Checks everything before
-    anything is written, and never starts a new run in the folder.
-
-    A finished run (model.zip) continues from its final model, to a larger --timesteps; an
-    interrupted one from its latest checkpoint. The run's algorithm and env must be the ones asked for."""
     cfg_path = out / "config.yml"
     if not cfg_path.exists():
         raise SystemExit(f"train.py: --resume: {out} is not a run folder (no config.yml)")
-    saved = yaml.safe_load(cfg_path.read_text())
+    try:
+        saved = read_run_config(cfg_path)
+    except CorruptFileError as err:
+        raise SystemExit(f"train.py: --resume: {err}") from None
     for name, asked in (("algo", args.algo), ("env", args.env)):
         if saved.get(name) != asked:
             raise SystemExit(f"train.py: --resume: {out} was trained with --{name} {saved.get(name)}, not {asked}")
-    final = out / "model.zip"
-    if final.exists():
-        done = json.loads((out / "training.json").read_text())["timesteps"] if (out / "training.json").exists() else 0
-        norm = out / "vecnormalize.pkl"
-        return final, (norm if norm.exists() else None), int(done)
-    ckpt = latest_checkpoint(out)
-    if ckpt is None:
-        raise SystemExit(f"train.py: --resume: {out} has neither a checkpoint nor a model.zip to continue from")
-    return ckpt
+    needs_norm = bool(saved["hyperparameters"].get("normalize"))
+    states, skipped = complete_states(out, needs_norm)
+    if not states:
+        why = f" ({'; '.join(skipped)})" if skipped else ""
+        raise SystemExit(f"train.py: --resume: {out} has no complete state to continue from{why}; start a new run "
+                         f"in another folder")
+    return states[0], describe_state(states[0], skipped)
 
 
 def set_initial_action(model, value: float) -> None:
@@ -248,6 +245,38 @@ def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[t
             ray.shutdown()
 
 
+def _stop_on_signal_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StopOnSignal(BaseCallback):
+        """SIGINT (Ctrl-C) and SIGTERM during ``learn`` end training at the next step instead of raising inside
+        torch: ``signal`` names the one received (None: none), and the run then saves a checkpoint."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.signal: str | None = None
+
+        @contextlib.contextmanager
+        def watching(self):
+            def handler(signum, frame):
+                self.signal = signal.Signals(signum).name
+            previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+            try:
+                yield self
+            finally:
+                for s, h in previous.items():
+                    signal.signal(s, h)
+
+        def _on_step(self) -> bool:
+            return self.signal is None
+
+    return StopOnSignal
+
+
+def StopOnSignal():                      # noqa: N802  (a class built on first use: SB3 is imported lazily)
+    return _stop_on_signal_class()()
+
+
 def _config_error(args: argparse.Namespace, err: Exception) -> SystemExit:
     return SystemExit(f"train.py: {args.config} [{args.env}][{args.algo}]: {err}")
 
@@ -273,7 +302,7 @@ def train(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
 
     from brake_env.studies.runner import warm_numba_cache
 
@@ -281,29 +310,43 @@ def train(args: argparse.Namespace) -> int:
     from ..rl.recipe import (ConstantSchedule, ProgressBar, SaveNormalization, algo_class, make_training_env,
                              policy_kwargs_from, schedule_from)
 
+    from brake_env.atomic_io import OutputError, atomic_write_json, atomic_write_text, check_writable
+
+    from ..rl.checkpoints import CheckpointEvery, checkpoint_paths, save_state
+    from ..rl.loading import load_model, read_run_config
+
     out: Path = args.out
     if args.timesteps <= 0:
         raise SystemExit(f"train.py: --timesteps {args.timesteps}: must be a positive number of env steps")
-    resume = plan_resume(out, args) if args.resume else None
-    if resume is not None and resume[2] >= args.timesteps:
-        print(f"{out} is already trained to {resume[2]} steps (--timesteps {args.timesteps}): nothing to do; "
+    resume, resume_line = plan_resume(out, args) if args.resume else (None, "")
+    if resume is not None and resume.steps >= args.timesteps:
+        print(f"{out} is already trained to {resume.steps} steps (--timesteps {args.timesteps}): nothing to do; "
               f"pass a larger --timesteps to continue it")
         return 0
-    if resume is not None:
-        saved = yaml.safe_load((out / "config.yml").read_text())
-        cfg = dict(saved["hyperparameters"])          # a resumed run keeps the configuration it was started with
-        if args.set:
-            raise SystemExit("train.py: --set with --resume: a resumed run keeps its config.yml; start a new run instead")
-    else:
-        cfg = load_config(args.config, args.env, args.algo, args.set)
-        if out.exists() and any(out.iterdir()):
-            raise SystemExit(f"train.py: --out {out} exists and is not empty: choose another --out or pass --resume")
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "config.yml").write_text(yaml.safe_dump({"algo": args.algo, "env": args.env, "seed": args.seed,
-                                                         "timesteps": args.timesteps, "hyperparameters": cfg}))
-    with (out / "command.txt").open("a") as fh:
-        fh.write(portable_command(args) + "\n")
-    (out / "commit.txt").write_text(git_commit() + "\n")
+    if not args.resume and out.exists() and any(out.iterdir()):
+        raise SystemExit(f"train.py: --out {out} exists and is not empty: choose another --out or pass --resume")
+    try:
+        check_writable(out, "--out")
+    except OutputError as err:
+        raise SystemExit(f"train.py: {err}") from None
+    try:
+        if resume is not None:
+            cfg = dict(read_run_config(out / "config.yml")["hyperparameters"])   # a resumed run keeps its config
+            if args.set:
+                raise SystemExit("train.py: --set with --resume: a resumed run keeps its config.yml; start a new run "
+                                 "instead")
+            if (out / "training.json").exists() and resume.label != "the final model":
+                (out / "training.json").unlink()     # the summary of a state the run no longer continues from
+        else:
+            cfg = load_config(args.config, args.env, args.algo, args.set)
+            atomic_write_text(out / "config.yml", yaml.safe_dump({"algo": args.algo, "env": args.env, "seed": args.seed,
+                                                                   "timesteps": args.timesteps,
+                                                                   "hyperparameters": cfg}))
+        previous = (out / "command.txt").read_text() if (out / "command.txt").exists() else ""
+        atomic_write_text(out / "command.txt", previous + portable_command(args) + "\n")
+        atomic_write_text(out / "commit.txt", git_commit() + "\n")
+    except OutputError as err:
+        raise SystemExit(f"train.py: {err}") from None
 
     warm_numba_cache()          # workers then load the compiled kernels instead of compiling them
     cfg = dict(cfg)
@@ -313,12 +356,14 @@ def train(args: argparse.Namespace) -> int:
     ckpt_freq = int(cfg.pop("checkpoint_freq", 25000))
     try:
         env = make_training_env(args.env, cfg, args.seed, training=True,
-                                normalize_path=resume[1] if resume else None)
+                                normalize_path=resume.normalization if resume else None)
         eval_env = make_training_env(args.env, cfg, args.seed + 10_000, training=False, n_envs=1,
                                      env_kwargs=cfg.get("eval_env_kwargs", {}))
     except (ValueError, TypeError) as err:
         raise _config_error(args, err) from None
     protocol_callback = _protocol_callback(args, out, protocol) if protocol else None
+    if protocol_callback is not None and resume is not None:
+        protocol_callback.resume_at(resume.steps)
     initial_action = cfg.pop("initial_action", None)
     for key in RECIPE_KEYS:
         cfg.pop(key, None)
@@ -331,14 +376,14 @@ def train(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise _config_error(args, err) from None
     if resume:
-        # the schedules come from the run's config, not from the pickles in the saved zip
+        # every pickled entry of the zip rebuilt from the config (the schedules too): nothing in it is unpickled
         schedules = {key: cfg[key] for key in ("learning_rate", "clip_range") if key in cfg}
-        if "learning_rate" in schedules:
-            lr = schedules["learning_rate"]
-            schedules["lr_schedule"] = lr if callable(lr) else ConstantSchedule(float(lr))
-        model = algo_cls.load(resume[0], env=env, device=args.device, custom_objects=schedules)
-        done = resume[2]
-        print(f"resuming from {resume[0].name} at {done} steps")
+        lr = schedules.get("learning_rate", 3e-4)
+        schedules["lr_schedule"] = lr if callable(lr) else ConstantSchedule(float(lr))
+        model = load_model(args.algo, resume.model, cfg, args.env, env=env, schedules=schedules, device=args.device)
+        done = resume.steps
+        model.num_timesteps = done
+        print(resume_line)
     else:
         try:
             model = algo_cls(env=env, seed=args.seed, tensorboard_log=str(out / "tb"), verbose=0, device=args.device,
@@ -349,24 +394,41 @@ def train(args: argparse.Namespace) -> int:
             set_initial_action(model, float(initial_action))
         done = 0
     n_envs = env.num_envs
+    checkpoints = CheckpointEvery(max(ckpt_freq // n_envs, 1), out / "checkpoints")
+    stop = StopOnSignal()
     callbacks = CallbackList([
-        CheckpointCallback(max(ckpt_freq // n_envs, 1), str(out / "checkpoints"), name_prefix="model",
-                           save_vecnormalize=True),
+        checkpoints,
         EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"), deterministic=True,
-                     verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.pkl")),
+                     verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.json")),
         ProgressBar(args.timesteps, disable=args.no_progress),
         *([protocol_callback] if protocol_callback is not None else []),
+        stop,
     ])
     t0 = time.perf_counter()
     remaining = max(args.timesteps - done, 0)
-    model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resume,
-                tb_log_name=args.algo)
-    wall = time.perf_counter() - t0
-    model.save(out / "model.zip")
-    env.save(str(out / "vecnormalize.pkl"))
-    summary = {"timesteps": int(model.num_timesteps), "wall_time_s": wall, "steps_per_s": remaining / max(wall, 1e-9)}
-    (out / "training.json").write_text(json.dumps(summary, indent=1))
+    # a resumed run logs into a TensorBoard run of its own, named by the step it starts from
+    tb_name = args.algo if not resume else f"{args.algo}_from_{done}"
+    try:
+        with stop.watching():
+            model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resume,
+                        tb_log_name=tb_name)
+        wall = time.perf_counter() - t0
+        if stop.signal is not None:
+            steps = int(model.num_timesteps)
+            path = save_state(model, *checkpoint_paths(out / "checkpoints", steps))
+            print(f"train.py: stopped by {stop.signal} at {steps} steps; saved {path.relative_to(out)}; continue "
+                  f"with: {portable_command(argparse.Namespace(**{**vars(args), 'resume': True, 'set': []}))}", flush=True)
+            env.close()
+            eval_env.close()
+            return 130
+        save_state(model, out / "model.zip", out / "vecnormalize.json")
+        trained = int(model.num_timesteps) - done
+        summary = {"timesteps": int(model.num_timesteps), "trained_from": done, "wall_time_s": wall,
+                   "steps_per_s": trained / max(wall, 1e-9), "finished": True}
+        atomic_write_json(out / "training.json", summary)       # last: the run is finished once this exists
+    except OutputError as err:
+        raise SystemExit(f"train.py: {err}") from None
     print(f"trained {args.algo} on {args.env}: {model.num_timesteps} steps in {wall:.0f} s "
           f"({summary['steps_per_s']:.0f} steps/s); model in {out / 'model.zip'}")
     env.close()

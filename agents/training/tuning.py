@@ -44,6 +44,8 @@ from typing import Any
 
 import yaml
 
+from brake_env.atomic_io import atomic_output, atomic_write_text
+
 from .experiment import DEFAULT_CONFIG, child_command, child_env, load_config, threads_per_job
 
 KINDS = ("float", "log", "int", "cat")
@@ -282,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
                    n_jobs=jobs, catch=(RuntimeError,))
     rows = _records(study)
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(args.out / "trials.csv", "w", newline="") as f:
+    with atomic_output(args.out / "trials.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
@@ -296,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         best = min(complete, key=lambda t: t.value)
         cfg = apply_params(recipe, {p.name: p.value(best.params[p.name]) for p in params})
         options = [*_study_options(args), *set_options(recipe, cfg)]
-        (args.out / "best.yml").write_text(yaml.safe_dump(
+        atomic_write_text(args.out / "best.yml", yaml.safe_dump(
             {"trial": best.number, "value_pct": best.value, "params": best.params, "set": options[1::2],
              "folder": best.user_attrs.get("folder")}, sort_keys=False))
         print(f"best: trial {best.number}, {best.value:+.2f} % over the limit on validation; train it with "

@@ -84,7 +84,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     options = parse_sets(args.set)
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    from ..atomic_io import OutputError, check_writable
+
+    try:
+        check_writable(out, "--out")                # before the first case, not after an hour of them
+    except OutputError as err:
+        raise SystemExit(f"python -m brake_env.studies: {err}") from None
     runner = {"jobs": args.jobs, "progress": not args.no_progress, "ray_address": args.ray,
               "cache_dir": None if args.no_cache else out / "cache"}
     t0 = time.perf_counter()

@@ -16,6 +16,7 @@ from typing import Any
 
 from .runner import run_cases
 from .table3 import PAPER_TABLE3, table3_case
+from ..atomic_io import atomic_write_text
 
 ROWS_KNM = (10.0, 10.5, 11.0, 13.0, 13.5)
 GRID = {
@@ -58,6 +59,6 @@ def main(out: Path | None, jobs: int | None, options: dict[str, Any], grid: dict
     print(f"\nbest: {best['params']}")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "calibration.json").write_text(json.dumps(results, indent=1))
+        atomic_write_text(out / "calibration.json", json.dumps(results, indent=1))
         print(f"wrote {out / 'calibration.json'}")
     return best

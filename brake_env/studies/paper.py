@@ -18,6 +18,7 @@ from ..moving_loads import simulate_moving_loads
 from ..simulator import simulate_braking
 from .runner import run_cases
 from .table3 import table3_case
+from ..atomic_io import atomic_output, atomic_write_text
 
 SPEEDS = (50.0, 70.0, 90.0)
 RAILS = ("dry", "wet")
@@ -124,7 +125,8 @@ def plot_sweep(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         fig.suptitle(f"torque sweep, {rail} rail (the paper's Figs 5-10)")
         fig.tight_layout()
         path = out / f"sweep_{rail}.png"
-        fig.savefig(path, dpi=110)
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
         plt.close(fig)
         paths.append(path)
     return paths
@@ -170,7 +172,8 @@ def plot_verify(res: dict[str, Any], out: Path) -> list[Path]:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     path = out / "verify.png"
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return [path]
 
@@ -217,7 +220,8 @@ def plot_history(h: dict[str, Any], out: Path) -> list[Path]:
     fig.suptitle(f"braking at {h['torque_knm']:g} kN m, 70 m/s, dry rail (the paper's Fig. 4)")
     fig.tight_layout()
     path = out / "history.png"
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return [path]
 
@@ -272,7 +276,7 @@ def _pyplot():
 def save_json(out: Path, name: str, data: Any) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.json"
-    path.write_text(json.dumps(data, indent=1, default=float))
+    atomic_write_text(path, json.dumps(data, indent=1, default=float))
     return path
 
 
@@ -284,5 +288,5 @@ def write_report(out: Path, sections: list[tuple[str, str, list[Path]]]) -> Path
         lines += [f"![{p.stem}]({p.name})" for p in figures]
         lines.append("")
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    atomic_write_text(path, "\n".join(lines))
     return path

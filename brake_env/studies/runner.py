@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -60,12 +60,14 @@ def case_key(fn: Callable[..., Any], case: dict[str, Any]) -> str:
 
 def run_cases(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], jobs: int | None = None,
               progress: bool = True, desc: str = "cases", cache_dir: Path | None = None,
-              ray_address: str | None = None) -> list[Any]:
+              ray_address: str | None = None, on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
     """fn(**case) for every case, in order.
 
     jobs: local worker processes (default: all cores; 1: in this process). ray_address: send the
     cases to a Ray cluster instead (``"local"`` starts one here). cache_dir: JSON results by case
-    hash (results must then be JSON-serialisable); cached cases are not run again.
+    hash (results must then be JSON-serialisable), written atomically; cached cases are not run again.
+    on_result(i, result): called as each case finishes (local runs: in the order they finish), so that a
+    caller can keep them; on Ctrl-C the cases not started are cancelled and ``KeyboardInterrupt`` is raised.
     """
     from tqdm import tqdm
 
@@ -79,18 +81,25 @@ def run_cases(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], jobs: int
         todo = []
         for i, c in enumerate(cases):
             paths[i] = cache_dir / f"{case_key(fn, c)}.json"
-            if paths[i].exists():
+            try:
                 out[i] = json.loads(paths[i].read_text())
-            else:
+            except FileNotFoundError:
+                todo.append(i)
+            except (OSError, ValueError):          # a corrupt entry: run the case again and rewrite it
+                import warnings
+
+                warnings.warn(f"{paths[i]}: corrupt cache entry; running the case again", stacklevel=2)
                 todo.append(i)
     bar = tqdm(total=len(todo), desc=desc, disable=not progress or not todo, leave=False)
 
     def store(i: int, result: Any) -> None:
         out[i] = result
         if cache_dir is not None:
-            tmp = paths[i].with_suffix(".tmp")
-            tmp.write_text(json.dumps(result))
-            tmp.replace(paths[i])
+            from ..atomic_io import atomic_write_json
+
+            atomic_write_json(paths[i], result, indent=None)
+        if on_result is not None:
+            on_result(i, result)
         bar.update()
 
     try:
@@ -108,9 +117,15 @@ def run_cases(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], jobs: int
                 store(i, fn(**cases[i]))
             return out
         warm_numba_cache()
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_init_worker) as ex:
-            for i, r in zip(todo, ex.map(_call, [(fn, cases[i]) for i in todo])):
-                store(i, r)
+        ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_init_worker)
+        try:
+            futures = {ex.submit(_call, (fn, cases[i])): i for i in todo}
+            for future in as_completed(futures):
+                store(futures[future], future.result())
+        except BaseException:
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown(wait=True)
         return out
     finally:
         bar.close()

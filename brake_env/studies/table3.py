@@ -14,6 +14,7 @@ from typing import Any
 
 from ..simulator import simulate_braking
 from .runner import run_cases
+from ..atomic_io import atomic_write_text
 
 # torque (kN m): (tb (s), lock times of wheels 1..4 (s) or None)
 PAPER_TABLE3: dict[float, tuple[float, tuple[float | None, ...]]] = {
@@ -119,6 +120,6 @@ def main(out: Path | None, jobs: int | None, options: dict[str, Any], sensitivit
                 print(format_table3(srows, f"with {name} = {value:g}"))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "table3.json").write_text(json.dumps(result, indent=1))
+        atomic_write_text(out / "table3.json", json.dumps(result, indent=1))
         print(f"\nwrote {out / 'table3.json'}")
     return rows
