@@ -309,3 +309,15 @@ def test_an_atomic_write_killed_halfway_leaves_the_old_file_whole(tmp_path):
     res = subprocess.run([sys.executable, "-c", code, str(target)], cwd=ROOT, env=ENV, timeout=60)
     assert res.returncode == -signal.SIGKILL
     assert json.loads(target.read_text()) == {"old": True}
+
+
+def test_a_run_stopped_before_its_test_score_gets_it_on_resume(tmp_path):
+    out = tmp_path / "run"
+    protocol = ["--set", "protocol={eval_freq: 256, env: HSBrakeFast-v0, validation: 1, test: 1}"]
+    res = _train([*TINY, "--timesteps", "512", "--out", str(out), *TINY_SET, *protocol])
+    assert res.returncode == 0 and (out / "test.json").exists(), res.stderr[-2000:]
+    (out / "test.json").unlink()
+    res = _train([*TINY, "--timesteps", "512", "--out", str(out), "--resume"])
+    assert res.returncode == 0 and "test: 1 held-out episodes" in res.stdout and (out / "test.json").exists()
+    res = _train([*TINY, "--timesteps", "512", "--out", str(out), "--resume"])
+    assert "already trained" in res.stdout

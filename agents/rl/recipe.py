@@ -11,7 +11,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveNormalization",
+__all__ = ["make_training_env", "training_env_kwargs", "policy_kwargs_from", "ProgressBar", "SaveBest",
            "VEC_ENVS", "ACTIONS", "LinearSchedule", "ConstantSchedule", "schedule_from", "algo_class", "CREEP_FEATURE_OPTIONS",
            "RECIPE_KEYS", "check_decision_interval"]
 
@@ -231,21 +231,19 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     return venv
 
 
-class SaveNormalization(BaseCallback):
-    """Saves the training env's VecNormalize statistics beside a model the callback's parent saves
-    (EvalCallback's ``callback_on_new_best``), so that ``eval/best_model.zip`` loads with them
-    (:func:`agents.rl.loading.load`)."""
+class SaveBest(BaseCallback):
+    """EvalCallback's ``callback_on_new_best``: saves the model and its VecNormalize statistics as
+    ``eval/best_model.zip`` and ``eval/best_vecnormalize.json``, atomically (EvalCallback's own save is not), so
+    that the best model loads with its normalisation (:func:`agents.rl.loading.load`)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, folder: Path) -> None:
         super().__init__()
-        self.path = Path(path)
+        self.folder = Path(folder)
 
     def _on_step(self) -> bool:
-        from .normalization import save_normalization
+        from .checkpoints import save_state
 
-        norm = self.model.get_vec_normalize_env()
-        if norm is not None:
-            save_normalization(norm, self.path)
+        save_state(self.model, self.folder / "best_model.zip", self.folder / "best_vecnormalize.json")
         return True
 
 

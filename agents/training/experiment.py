@@ -306,8 +306,7 @@ def train(args: argparse.Namespace) -> int:
 
     from brake_env.studies.runner import warm_numba_cache
 
-    from ..protocol.validation import overall_mean_pct, test_run
-    from ..rl.recipe import (ConstantSchedule, ProgressBar, SaveNormalization, algo_class, make_training_env,
+    from ..rl.recipe import (ConstantSchedule, ProgressBar, SaveBest, algo_class, make_training_env,
                              policy_kwargs_from, schedule_from)
 
     from brake_env.atomic_io import OutputError, atomic_write_json, atomic_write_text, check_writable
@@ -320,6 +319,9 @@ def train(args: argparse.Namespace) -> int:
         raise SystemExit(f"train.py: --timesteps {args.timesteps}: must be a positive number of env steps")
     resume, resume_line = plan_resume(out, args) if args.resume else (None, "")
     if resume is not None and resume.steps >= args.timesteps:
+        protocol = read_run_config(out / "config.yml")["hyperparameters"].get("protocol")
+        if resume.label == "the final model" and protocol and not (out / "test.json").exists():
+            return _test(out, protocol)               # a run stopped between its final save and its test score
         print(f"{out} is already trained to {resume.steps} steps (--timesteps {args.timesteps}): nothing to do; "
               f"pass a larger --timesteps to continue it")
         return 0
@@ -399,8 +401,8 @@ def train(args: argparse.Namespace) -> int:
     callbacks = CallbackList([
         checkpoints,
         EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
-                     log_path=str(out / "eval"), best_model_save_path=str(out / "eval"), deterministic=True,
-                     verbose=0, callback_on_new_best=SaveNormalization(out / "eval" / "best_vecnormalize.json")),
+                     log_path=str(out / "eval"), best_model_save_path=None, deterministic=True,
+                     verbose=0, callback_on_new_best=SaveBest(out / "eval")),
         ProgressBar(args.timesteps, disable=args.no_progress),
         *([protocol_callback] if protocol_callback is not None else []),
         stop,
@@ -434,10 +436,23 @@ def train(args: argparse.Namespace) -> int:
     env.close()
     eval_env.close()
     if protocol:
+        return _test(out, protocol)
+    return 0
+
+
+def _test(out: Path, protocol: dict[str, Any]) -> int:
+    """Score a finished run's protocol-chosen checkpoint on the test set into ``test.json``."""
+    from brake_env.atomic_io import OutputError
+
+    from ..protocol.validation import overall_mean_pct, test_run
+
+    try:
         res = test_run(out, limit=protocol.get("test"))
-        n = sum(len(eps) for eps in res["over_limit_pct"])
-        print(f"test: {n} held-out episodes, mean distance over the adhesion limit "
-              f"{overall_mean_pct(res['over_limit_pct']):+.2f} % (checkpoint {res['checkpoint']}); {out / 'test.json'}")
+    except OutputError as err:
+        raise SystemExit(f"train.py: {err}") from None
+    n = sum(len(eps) for eps in res["over_limit_pct"])
+    print(f"test: {n} held-out episodes, mean distance over the adhesion limit "
+          f"{overall_mean_pct(res['over_limit_pct']):+.2f} % (checkpoint {res['checkpoint']}); {out / 'test.json'}")
     return 0
 
 
