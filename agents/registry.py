@@ -86,13 +86,14 @@ def check_agent_name(name: str, trust: bool = False) -> None:
         make_agent(name)              # cheap: it only parses the torque
         return
     if _is_path(name):
-        from .rl.loading import _zip_data, read_run_config, resolve_model
+        from .rl.checkpoints import read_model_settings
+        from .rl.loading import read_run_config, resolve_model
         from .rl.normalization import load_normalization
 
         model, run, norm = resolve_model(Path(name))
         if (run / "config.yml").exists():
             read_run_config(run / "config.yml")
-        _zip_data(model)
+        read_model_settings(model)
         if norm is not None:
             load_normalization(norm, trust=trust)
         return

@@ -9,15 +9,17 @@ states newest first, checking each (a truncated zip fails its checksum), which i
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 from brake_env.atomic_io import atomic_output
 
 from .normalization import CorruptFileError, load_normalization, normalization_beside, save_normalization
 
-__all__ = ["SavedState", "save_state", "checkpoint_paths", "complete_states", "CheckpointEvery", "describe_state"]
+__all__ = ["SavedState", "read_model_settings", "save_state", "checkpoint_paths", "complete_states", "CheckpointEvery", "describe_state"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,23 @@ def save_state(model, model_path: Path, norm_path: Path | None) -> Path:
     return Path(model_path)
 
 
+def read_model_settings(path: Path) -> dict[str, Any]:
+    """The settings JSON of an SB3 model zip, checking the archive whole (a truncated zip fails here)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+            if bad is not None:
+                raise CorruptFileError(f"{path}: corrupt model file (member {bad} fails its checksum)")
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, EOFError, OSError) as err:
+        if isinstance(err, FileNotFoundError):
+            raise
+        raise CorruptFileError(f"{path}: corrupt or truncated model file ({type(err).__name__})") from None
+    if not isinstance(data, dict):
+        raise CorruptFileError(f"{path}: corrupt model file (its settings are not a mapping)")
+    return data
+
+
 def _steps_of(model: Path) -> int | None:
     parts = model.stem.split("_")
     return int(parts[1]) if len(parts) == 3 and parts[0] == "model" and parts[2] == "steps" and parts[1].isdigit() else None
@@ -54,10 +73,8 @@ def _steps_of(model: Path) -> int | None:
 
 def _loadable(model: Path, needs_norm: bool) -> tuple[bool, Path | None, str]:
     """(complete, its normalisation file, why not) for a saved model."""
-    from .loading import _zip_data
-
     try:
-        _zip_data(model)
+        read_model_settings(model)
     except (CorruptFileError, OSError) as err:
         return False, None, str(err)
     norm = normalization_beside(model)

@@ -11,7 +11,6 @@ malformed file is a :class:`CorruptFileError` naming it.
 
 from __future__ import annotations
 
-import json
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ import yaml
 from ..base import Agent
 from .actions import CreepTargetAgent, HeldAgent, share_action
 from .features import FeatureFilter, check_floor, check_saturation, policy_features, with_creep_estimate
+from .checkpoints import read_model_settings
 from .normalization import CorruptFileError, UnsafeFileError, load_normalization, normalization_beside
 from .sb3_vec_env import filtered_structure
 
@@ -51,23 +51,6 @@ def read_run_config(path: Path) -> dict[str, Any]:
     return cfg
 
 
-def _zip_data(path: Path) -> dict[str, Any]:
-    """The settings JSON of an SB3 model zip, checking the archive whole (a truncated zip fails here)."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            bad = zf.testzip()
-            if bad is not None:
-                raise CorruptFileError(f"{path}: corrupt model file (member {bad} fails its checksum)")
-            data = json.loads(zf.read("data"))
-    except (zipfile.BadZipFile, KeyError, ValueError, EOFError, OSError) as err:
-        if isinstance(err, FileNotFoundError):
-            raise
-        raise CorruptFileError(f"{path}: corrupt or truncated model file ({type(err).__name__})") from None
-    if not isinstance(data, dict):
-        raise CorruptFileError(f"{path}: corrupt model file (its settings are not a mapping)")
-    return data
-
-
 def _policy_spaces(env_id: str, hyper: dict[str, Any]):
     """The observation and action spaces a run's policy sees: its training stack's, built once without
     normalisation (which changes no space)."""
@@ -90,7 +73,7 @@ def load_model(algo: str, model_path: Path, hyper: dict[str, Any], env_id: str, 
 
     model_path = Path(model_path)
     cls = algo_class(algo)
-    data = _zip_data(model_path)
+    data = read_model_settings(model_path)
     pickled = {k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v}
     spaces = (env.observation_space, env.action_space) if env is not None else _policy_spaces(env_id, hyper)
     policy = hyper.get("policy", "MlpPolicy")
