@@ -20,6 +20,17 @@ __all__ = ["OutputError", "atomic_output", "atomic_write_text", "atomic_write_by
            "check_writable", "describe"]
 
 
+def _default_mode() -> int:
+    """The mode an ordinary ``open(path, "w")`` gives a new file under this process's umask (mkstemp gives
+    0600, which would hide results from the other users of a shared machine)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_MODE = _default_mode()
+
+
 class OutputError(OSError):
     """A file could not be written (or a folder cannot be): the message names it and says why, in one line."""
 
@@ -54,6 +65,7 @@ def atomic_output(path: str | Path, suffix: str | None = None) -> Iterator[Path]
         yield tmp
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, _MODE)
         os.replace(tmp, path)
     except OSError as err:
         tmp.unlink(missing_ok=True)

@@ -321,3 +321,45 @@ def test_a_run_stopped_before_its_test_score_gets_it_on_resume(tmp_path):
     assert res.returncode == 0 and "test: 1 held-out episodes" in res.stdout and (out / "test.json").exists()
     res = _train([*TINY, "--timesteps", "512", "--out", str(out), "--resume"])
     assert "already trained" in res.stdout
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_output_folder_is_refused_in_one_line_before_any_work(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        res = _train([*TINY, "--timesteps", "256", "--out", str(folder / "run")])
+        assert res.returncode != 0 and "not writable" in _last_line(res) and "permission denied" in _last_line(res)
+    finally:
+        folder.chmod(0o700)
+
+
+def test_atomic_files_get_the_mode_an_ordinary_write_gives(tmp_path):
+    from brake_env.atomic_io import atomic_write_text
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    atomic = atomic_write_text(tmp_path / "atomic.txt", "x")
+    assert (atomic.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777)
+
+
+def test_a_full_disk_at_the_end_of_an_evaluation_is_one_line_and_keeps_the_episodes(tmp_path):
+    """The file-size limit lets the per-episode log through and stops the final JSON: one line, no truncated
+    evaluation.json, and the finished episodes on disk."""
+    import resource
+
+    out = tmp_path / "ev"
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))
+
+    res = subprocess.run([sys.executable, "evaluate.py", "--agents", "slip-pi", "constant:9000", "--env",
+                          "HSBrakeFast-v0", "--initial-speed", "20", "--rail", "dry", "--jobs", "1", "--out", str(out),
+                          "--no-progress", "--no-figures"], cwd=ROOT, env=ENV, capture_output=True, text=True,
+                         timeout=300, preexec_fn=limit)
+    assert res.returncode != 0 and "no space left" in _last_line(res) and "evaluation.json" in _last_line(res)
+    assert "Traceback" not in res.stderr and not (out / "evaluation.json").exists()
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 2
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
