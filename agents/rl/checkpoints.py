@@ -90,8 +90,8 @@ def _loadable(model: Path, needs_norm: bool) -> tuple[bool, Path | None, str]:
 
 
 def complete_states(run: Path, needs_norm: bool) -> tuple[list[SavedState], list[str]]:
-    """A run's complete states, newest first: the final model (when ``training.json`` says the run finished),
-    then every checkpoint (``checkpoints/`` and the protocol's ``eval/``) by steps; and one line for each saved
+    """A run's complete states, newest (most env steps) first: the final model when ``training.json`` says the run
+    finished, and every checkpoint (``checkpoints/`` and the protocol's ``eval/``); and one line for each saved
     model that was skipped, saying why."""
     run = Path(run)
     states: list[SavedState] = []
@@ -124,6 +124,9 @@ def complete_states(run: Path, needs_norm: bool) -> tuple[list[SavedState], list
             states.append(SavedState(model, norm, steps, f"the checkpoint {folder}/{model.name}"))
         else:
             skipped.append(f"{folder}/{model.name}: {why}")
+    # newest first; at equal steps the final model (a finished run continued to more steps and killed leaves its
+    # old final model beside newer checkpoints)
+    states.sort(key=lambda st: (-st.steps, st.label != "the final model"))
     return states, skipped
 
 

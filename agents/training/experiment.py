@@ -31,10 +31,11 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
 
 from ..rl.recipe import ALGOS, RECIPE_KEYS
 
-__all__ = ["DEFAULT_CONFIG", "build_parser", "load_config", "portable_command", "git_commit", "plan_resume",
+__all__ = ["DEFAULT_CONFIG", "StopOnSignal", "build_parser", "load_config", "portable_command", "git_commit", "plan_resume",
            "set_initial_action", "threads_per_job", "child_env", "run_command", "run_seeds", "train", "main"]
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]            # the checkout: the folder holding agents/
@@ -245,36 +246,29 @@ def _run_on_ray(commands: list[list[str]], address: str, threads: str) -> list[t
             ray.shutdown()
 
 
-def _stop_on_signal_class():
-    from stable_baselines3.common.callbacks import BaseCallback
+class StopOnSignal(BaseCallback):
+    """SIGINT (Ctrl-C) and SIGTERM during ``learn`` end training at the next step instead of raising inside
+    torch: ``signal`` names the one received (None: none), and the run then saves a checkpoint."""
 
-    class StopOnSignal(BaseCallback):
-        """SIGINT (Ctrl-C) and SIGTERM during ``learn`` end training at the next step instead of raising inside
-        torch: ``signal`` names the one received (None: none), and the run then saves a checkpoint."""
+    def __init__(self) -> None:
+        super().__init__()
+        self.signal: str | None = None
 
-        def __init__(self) -> None:
-            super().__init__()
-            self.signal: str | None = None
+    @contextlib.contextmanager
+    def watching(self):
+        """Handle the two signals inside the block (the previous handlers restored after it)."""
+        def handler(signum, frame):
+            self.signal = signal.Signals(signum).name
 
-        @contextlib.contextmanager
-        def watching(self):
-            def handler(signum, frame):
-                self.signal = signal.Signals(signum).name
-            previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-            try:
-                yield self
-            finally:
-                for s, h in previous.items():
-                    signal.signal(s, h)
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield self
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
 
-        def _on_step(self) -> bool:
-            return self.signal is None
-
-    return StopOnSignal
-
-
-def StopOnSignal():                      # noqa: N802  (a class built on first use: SB3 is imported lazily)
-    return _stop_on_signal_class()()
+    def _on_step(self) -> bool:
+        return self.signal is None
 
 
 def _config_error(args: argparse.Namespace, err: Exception) -> SystemExit:
