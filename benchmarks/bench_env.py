@@ -26,6 +26,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import brake_env  # noqa: E402,F401
+from floor import floor_line, mem_step_us  # noqa: E402
 
 
 def best_of(fn, repeat: int = 3) -> float:
@@ -108,7 +109,9 @@ def main() -> None:
     wrapped = env_steps(args.steps, raw=False)
     par = async_steps(args.steps)
     floor = ipc_floor(args.steps)
+    us = mem_step_us()
     print(f"HSBrake-v0 (MEM, 10 ms control interval = 50 Newmark steps), {args.steps} steps, best of 3, one core each")
+    print(f"{floor_line(1, us, 1, 'per control step')} (MEM {us:.2f} us per Newmark step)")
     print(f"bare simulator        {1e6 * bare:7.1f} us per control step  {1 / bare:8.0f} steps/s")
     print(f"env (raw step)        {1e6 * raw:7.1f} us per env step      {1 / raw:8.0f} steps/s   "
           f"overhead {100 * (raw / bare - 1):5.1f} %")

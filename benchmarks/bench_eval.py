@@ -3,7 +3,7 @@
 
     python benchmarks/bench_eval.py [MODEL]
 
-MODEL defaults to the shipped ``ppo`` (agents/policies/ppo, seed 2's chosen checkpoint). It prints, per
+MODEL defaults to the shipped ``ppo`` (the seed and checkpoint agents/policies/manifest.yml names). It prints, per
 path, the wall time of the six validation episodes (best of 2, after one warm-up run that fills the
 adhesion-limit cache and compiles numba), the env steps they took and the microseconds per step. Both
 paths give the same scores, which it checks. Torch runs on one thread, as in training.
@@ -21,9 +21,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import brake_env  # noqa: E402,F401
-from agents.protocol.suites import VALIDATION
+from agents.protocol.suites import VALIDATION  # noqa: E402
 from agents.protocol.validation import evaluate_cases  # noqa: E402
 from agents.registry import make_agent  # noqa: E402
+from floor import floor_line, mem_step_us  # noqa: E402
 
 
 def inner(agent):
@@ -47,6 +48,11 @@ def main() -> int:
     rl.predict = counting
     scores = {}
     evaluate_cases(agent, VALIDATION)                      # warm-up: limits cached, numba compiled
+    us = mem_step_us()
+    steps["n"] = 0
+    evaluate_cases(agent, VALIDATION)
+    floor_s = steps["n"] * 50 * us * 1e-6
+    print(floor_line(steps["n"], us, 1, "(the six episodes' physics, one core)"))
     for name, path in (("lean predict", lean), ("SB3 predict", None)):
         rl._lean = path
         best = np.inf
@@ -56,7 +62,8 @@ def main() -> int:
             res = evaluate_cases(agent, VALIDATION)
             best = min(best, time.perf_counter() - t)
         scores[name] = res["over_limit_pct"]
-        print(f"{name:14s} validation {best:6.2f} s   {steps['n']} env steps   {1e6 * best / steps['n']:6.1f} us per step")
+        print(f"{name:14s} validation {best:6.2f} s   {steps['n']} env steps   {1e6 * best / steps['n']:6.1f} us per step"
+              f"   ({best / floor_s:.1f}x the floor)")
     rl._lean = lean
     if scores["lean predict"] != scores["SB3 predict"]:
         raise SystemExit("the two paths scored the validation differently")

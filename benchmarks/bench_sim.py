@@ -5,7 +5,8 @@
 A full stop from 70 m/s at 10 kN m (dry, 1.5 mm sinusoid; rigid: smooth rail) at the default
 0.2 ms step, best of --repeat runs, one core. Compile time is measured apart, in a subprocess
 with an empty numba cache. The FEM / MEM ratio is on the paper's verification case (four wheel
-loads decelerating from 70 m/s at 3 m/s^2 for 9 s), with the agreement of the two profiles.
+loads decelerating from 70 m/s at 3 m/s^2 for 9 s), with the agreement of the two profiles. The MEM
+figure is the physics floor the other benchmarks are set beside (``benchmarks/floor.py``).
 """
 
 from __future__ import annotations

@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 
 import brake_env  # noqa: E402,F401
 from brake_env import kernels  # noqa: E402
+from floor import mem_step_us  # noqa: E402
 
 TORQUE_ACTION = -0.2          # 10 kN m of 25
 
@@ -68,7 +69,10 @@ def throughput(sizes: list[int], threads: list[int], rounds: int, seconds: float
     single = gym.make("HSBrake-v0")
     single.reset(seed=0)
     single_rate(single, 0.2)
-    print(f"{'N':>4} {'threads':>7} {'env steps/s':>12} {'one env':>9} {'speed-up':>9}")
+    us = mem_step_us()
+    print(f"floor: {1e6 / (50 * us):.0f} env steps/s per thread (50 Newmark steps x {us:.2f} us each; the physics "
+          f"alone), i.e. threads x that")
+    print(f"{'N':>4} {'threads':>7} {'env steps/s':>12} {'one env':>9} {'speed-up':>9} {'of floor':>9}")
     for t in threads:
         for n in sizes:
             venv = gym.make_vec("HSBrake-v0", num_envs=n, vectorization_mode="vector_entry_point", num_threads=t)
@@ -82,8 +86,9 @@ def throughput(sizes: list[int], threads: list[int], rounds: int, seconds: float
                 ratios.append(rate / one)
                 rates.append(rate)
                 ones.append(one)
-            print(f"{n:>4} {t:>7} {np.median(rates):>12.0f} {np.median(ones):>9.0f} {np.median(ratios):>8.2f}x",
-                  flush=True)
+            floor = t * 1e6 / (50 * us)
+            print(f"{n:>4} {t:>7} {np.median(rates):>12.0f} {np.median(ones):>9.0f} {np.median(ratios):>8.2f}x "
+                  f"{np.median(rates) / floor:>8.0%}", flush=True)
             venv.close()
 
 
