@@ -23,10 +23,15 @@ __all__ = ["HSBrakeEnv", "RAIL_CHOICES", "IRREGULARITY_CHOICES", "unbatch_infos"
 
 def unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
     """Batched infos (arrays with a leading axis of n) -> one info dict per entry: 0-d values as Python
-    floats and bools, rows as arrays, nested dicts alike, ``_key`` masks dropped; built column by column."""
+    floats and bools, rows as arrays, nested dicts alike, built column by column. A key with a ``_key``
+    mask (Gymnasium's vector layout) goes only into the entries its mask marks, and the masks are dropped:
+    the inverse of :func:`brake_env.vector_env.stack_infos`."""
     cols: dict[str, Any] = {}
+    partial: dict[str, np.ndarray] = {}
     for key, value in infos.items():
         if key[:1] == "_":
+            if not value.all():
+                partial[key[1:]] = value
             continue
         if isinstance(value, dict):
             cols[key] = unbatch_infos(value, n)
@@ -34,7 +39,11 @@ def unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
             cols[key] = value.tolist()
         else:
             cols[key] = list(value)
-    return [{key: col[i] for key, col in cols.items()} for i in range(n)]
+    out = [{key: col[i] for key, col in cols.items()} for i in range(n)]
+    for key, mask in partial.items():
+        for i in np.flatnonzero(~mask):
+            out[i].pop(key, None)
+    return out
 
 
 SPEED_SCALE_MPS = 100.0

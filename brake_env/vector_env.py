@@ -23,7 +23,7 @@ from .batch_simulator import BatchSimulator
 from .env import HSBrakeEnv, unbatch_infos
 from .simulator import Simulator, has_run_in
 
-__all__ = ["HSBrakeVectorEnv", "stack_infos", "unstack_infos", "with_masks"]
+__all__ = ["HSBrakeVectorEnv", "stack_infos", "with_masks"]
 
 
 def with_masks(infos: dict[str, Any], n: int) -> dict[str, Any]:
@@ -69,29 +69,6 @@ def stack_infos(infos: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
         mask[idx] = True
         out[key] = arr
         out[f"_{key}"] = mask
-    return out
-
-
-def unstack_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
-    """The inverse of :func:`stack_infos`: batched infos with ``_key`` masks -> one info dict per env, each with
-    the keys its masks give it (0-d values as Python scalars, rows as arrays, nested dicts alike)."""
-    out: list[dict[str, Any]] = [{} for _ in range(n)]
-    for key, value in infos.items():
-        if key[:1] == "_":
-            continue
-        mask = infos.get(f"_{key}")
-        rows = np.flatnonzero(mask) if mask is not None else range(n)
-        if isinstance(value, dict):
-            nested = unstack_infos(value, n)
-            for i in rows:
-                out[i][key] = nested[i]
-        elif value.ndim == 1 and value.dtype != object:
-            col = value.tolist()
-            for i in rows:
-                out[i][key] = col[i]
-        else:
-            for i in rows:
-                out[i][key] = value[i]
     return out
 
 

@@ -239,12 +239,13 @@ def test_sb3_adapter_matches_dummy_vec_env_and_trains_with_vecnormalize_and_eval
     assert venv.get_attr("max_torque_nm", [0]) == [25e3]
 
 
-def test_unstack_infos_inverts_stack_infos_key_for_key():
-    from brake_env.vector_env import stack_infos, unstack_infos
+def test_unbatch_infos_inverts_stack_infos_key_for_key():
+    from brake_env.env import unbatch_infos
+    from brake_env.vector_env import stack_infos
 
     per_env = [{"a": 1.5, "v": np.arange(3.0), "nested": {"x": True}}, None,
                {"a": 2.5, "b": "text", "v": np.ones(3), "final_obs": np.zeros(2)}]
-    back = unstack_infos(stack_infos(per_env), 3)
+    back = unbatch_infos(stack_infos(per_env), 3)
     assert back[1] == {} and set(back[0]) == {"a", "v", "nested"} and set(back[2]) == {"a", "b", "v", "final_obs"}
     assert back[0]["a"] == 1.5 and isinstance(back[0]["a"], float) and back[0]["nested"] == {"x": True}
     assert np.array_equal(back[0]["v"], np.arange(3.0)) and back[2]["b"] == "text"

@@ -18,7 +18,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-from brake_env.vector_env import HSBrakeVectorEnv, unstack_infos
+from brake_env.env import unbatch_infos
+from brake_env.vector_env import HSBrakeVectorEnv
 
 from .features import FeatureFilter, check_floor, check_saturation, policy_features, with_creep_estimate
 
@@ -63,7 +64,7 @@ class BatchedVecEnv(VecEnv):
         if any(o != options[0] for o in options):
             raise ValueError("BatchedVecEnv.reset: every env must get the same options (one reset of the vector env)")
         obs, infos = self.venv.reset(seed=list(self._seeds), options=options[0] or None)
-        self.reset_infos = unstack_infos(infos, self.num_envs)
+        self.reset_infos = unbatch_infos(infos, self.num_envs)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -77,7 +78,7 @@ class BatchedVecEnv(VecEnv):
         obs, rewards, terminations, truncations, infos_b = self.venv.step(self._actions)
         self._actions = None
         dones = terminations | truncations
-        infos = unstack_infos(infos_b, self.num_envs)
+        infos = unbatch_infos(infos_b, self.num_envs)
         for i, info in enumerate(infos):
             if dones[i]:
                 self.reset_infos[i] = {k: v for k, v in info.items() if k not in ("final_obs", "final_info")}
