@@ -181,13 +181,13 @@ def check_outputs(args: argparse.Namespace) -> tuple[Path, Path, Path]:
     return json_path, csv_path, args.out
 
 
-def write_outputs(args: argparse.Namespace, results: list, paths: tuple[Path, Path, Path], figures: bool) -> list[Path]:
-    """The JSON, CSV and Markdown table of ``results`` (each atomically), and the figures."""
-    from agents.protocol.evaluation import comparison_table, summarise
+def write_outputs(args: argparse.Namespace, results: list, rows: list[dict[str, Any]], paths: tuple[Path, Path, Path],
+                  figures: bool) -> list[Path]:
+    """The JSON, CSV and Markdown table of ``results`` and their ``rows`` (each atomically), and the figures."""
+    from agents.protocol.evaluation import comparison_table
     from brake_env.atomic_io import atomic_write_json, atomic_write_text
 
     json_path, csv_path, out = paths
-    rows = summarise(results)
     atomic_write_json(json_path, {"env": args.env, "rows": rows, "episodes": [r.row() for r in results]})
     write_csv(rows, csv_path)
     atomic_write_text(out / "comparison.md", comparison_table(rows))
@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         done = [finished[i] for i in sorted(finished)]
         if done:
             try:
-                written = write_outputs(args, done, paths, figures=False)
+                written = write_outputs(args, done, summarise(done), paths, figures=False)
             except OutputError as err:
                 raise SystemExit(f"evaluate.py: interrupted, and {err}") from None
             print(f"\nevaluate.py: interrupted after {len(done)} of {len(cases)} episodes; the finished ones are in "
@@ -240,9 +240,10 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as err:
         raise SystemExit(f"evaluate.py: {err}") from None
     log.close()
-    print(format_table(summarise(results)))
+    rows = summarise(results)
+    print(format_table(rows))
     try:
-        written = write_outputs(args, results, paths, not args.no_figures)
+        written = write_outputs(args, results, rows, paths, not args.no_figures)
     except OutputError as err:
         raise SystemExit(f"evaluate.py: {err}") from None
     print(f"\nwrote {', '.join(str(p) for p in written)} ({log_path}: each episode as it finished)")

@@ -35,6 +35,7 @@ def max_threads() -> int:
     """The threads a batch can run on (numba's ``NUMBA_NUM_THREADS``: every core unless set)."""
     return kernels.max_threads()
 
+
 # per-train state arrays: name -> shape without the train axis (n: the track DOFs)
 _PER_TRAIN = {
     "sc": lambda n: (N_SCALARS,), "wh": lambda n: (N_WHEEL_ROWS, 4), "par": lambda n: (N_PARAMS,),

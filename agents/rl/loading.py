@@ -11,6 +11,7 @@ malformed file is a :class:`CorruptFileError` naming it.
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -103,8 +104,6 @@ def chosen_checkpoint(run: Path) -> Path | None:
     val = Path(run) / "eval" / "validation.json"
     if not val.exists():
         return None
-    import json
-
     try:
         best = json.loads(val.read_text())["best"]
         return Path(run) / "eval" / best["model"]

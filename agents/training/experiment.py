@@ -123,8 +123,8 @@ def git_commit() -> str:
 def plan_resume(out: Path, args: argparse.Namespace):
     """What --resume continues from: the newest complete, loadable state of the run (its final model when
     ``training.json`` says it finished, else the latest checkpoint whose normalisation loads too), as a
-    :class:`agents.rl.checkpoints.SavedState`, and a line saying which. Checks everything before anything is
-    written, and refuses instead of restarting from zero or with reset statistics."""
+    :class:`agents.rl.checkpoints.SavedState`, a line saying which, and the run's saved config. Checks everything
+    before anything is written, and refuses instead of restarting from zero or with reset statistics."""
     from ..rl.checkpoints import complete_states, describe_state
     from ..rl.loading import CorruptFileError, read_run_config
 
@@ -144,7 +144,7 @@ def plan_resume(out: Path, args: argparse.Namespace):
         why = f" ({'; '.join(skipped)})" if skipped else ""
         raise SystemExit(f"train.py: --resume: {out} has no complete state to continue from{why}; start a new run "
                          f"in another folder")
-    return states[0], describe_state(states[0], skipped)
+    return states[0], describe_state(states[0], skipped), saved
 
 
 def set_initial_action(model, value: float) -> None:
@@ -298,22 +298,20 @@ def train(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
 
+    from brake_env.atomic_io import OutputError, atomic_write_json, atomic_write_text, check_writable
     from brake_env.studies.runner import warm_numba_cache
 
+    from ..rl.checkpoints import CheckpointEvery, checkpoint_paths, save_state
+    from ..rl.loading import load_model
     from ..rl.recipe import (ConstantSchedule, ProgressBar, SaveBest, algo_class, make_training_env,
                              policy_kwargs_from, schedule_from)
-
-    from brake_env.atomic_io import OutputError, atomic_write_json, atomic_write_text, check_writable
-
-    from ..rl.checkpoints import CheckpointEvery, checkpoint_paths, save_state
-    from ..rl.loading import load_model, read_run_config
 
     out: Path = args.out
     if args.timesteps <= 0:
         raise SystemExit(f"train.py: --timesteps {args.timesteps}: must be a positive number of env steps")
-    resume, resume_line = plan_resume(out, args) if args.resume else (None, "")
+    resume, resume_line, saved = plan_resume(out, args) if args.resume else (None, "", None)
     if resume is not None and resume.steps >= args.timesteps:
-        protocol = read_run_config(out / "config.yml")["hyperparameters"].get("protocol")
+        protocol = saved["hyperparameters"].get("protocol")
         if resume.label == "the final model" and protocol and not (out / "test.json").exists():
             return _test(out, protocol)               # a run stopped between its final save and its test score
         print(f"{out} is already trained to {resume.steps} steps (--timesteps {args.timesteps}): nothing to do; "
@@ -327,7 +325,7 @@ def train(args: argparse.Namespace) -> int:
         raise SystemExit(f"train.py: {err}") from None
     try:
         if resume is not None:
-            cfg = dict(read_run_config(out / "config.yml")["hyperparameters"])   # a resumed run keeps its config
+            cfg = dict(saved["hyperparameters"])                  # a resumed run keeps its config
             if args.set:
                 raise SystemExit("train.py: --set with --resume: a resumed run keeps its config.yml; start a new run "
                                  "instead")

@@ -15,6 +15,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from ..atomic_io import atomic_write_json
+
 __all__ = ["run_cases", "warm_numba_cache", "default_jobs", "case_key"]
 
 
@@ -95,8 +97,6 @@ def run_cases(fn: Callable[..., Any], cases: Sequence[dict[str, Any]], jobs: int
     def store(i: int, result: Any) -> None:
         out[i] = result
         if cache_dir is not None:
-            from ..atomic_io import atomic_write_json
-
             atomic_write_json(paths[i], result, indent=None)
         if on_result is not None:
             on_result(i, result)
