@@ -43,7 +43,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--json", type=Path, default=None, help="default: OUT/evaluation.json")
     p.add_argument("--csv", type=Path, default=None, help="default: OUT/evaluation.csv")
     p.add_argument("--out", type=Path, default=Path("results") / "evaluate", help="folder for figures and files")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="threads of the batched simulation (default: all cores); every episode runs in one batch")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--trust", action="store_true",
                    help="also load run folders that hold pickles (made before the JSON format): they run code")
@@ -71,7 +72,7 @@ def check_args(args: argparse.Namespace) -> None:
 
     for name in dict.fromkeys(args.agents or STANDARD_AGENTS):
         try:
-            check_agent_name(name, args.trust)    # no model loaded: torch must not start before the workers fork
+            check_agent_name(name, args.trust)    # no model loaded yet: every name is checked first
         except (ValueError, FileNotFoundError) as err:
             raise SystemExit(f"evaluate.py: --agents {name}: {err}") from None
 
@@ -200,9 +201,10 @@ def write_outputs(args: argparse.Namespace, results: list, rows: list[dict[str, 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     sys.path.insert(0, str(ROOT))
-    from agents.protocol.evaluation import EpisodeResult, format_table, evaluate_case, summarise
+    from tqdm import tqdm
+
+    from agents.protocol.evaluation import EpisodeResult, evaluate_cases_batched, format_table, summarise
     from brake_env.atomic_io import OutputError, describe
-    from brake_env.studies.runner import run_cases
 
     check_args(args)
     paths = check_outputs(args)
@@ -212,9 +214,11 @@ def main(argv: list[str] | None = None) -> int:
     finished: dict[int, EpisodeResult] = {}
     log_path = paths[2] / "episodes.jsonl"
     log = log_path.open("w")
+    bar = tqdm(total=len(cases), desc="episodes", disable=args.no_progress, leave=False)
 
     def keep(i: int, result: EpisodeResult) -> None:
         finished[i] = result
+        bar.update()
         try:
             log.write(json.dumps({"case": i, **result.row()}) + "\n")
             log.flush()
@@ -223,8 +227,9 @@ def main(argv: list[str] | None = None) -> int:
             raise OutputError(err.errno, f"cannot write {log_path}: {describe(err)}") from None
 
     try:
-        results = run_cases(evaluate_case, cases, args.jobs, not args.no_progress, "episodes", on_result=keep)
+        results = evaluate_cases_batched(cases, args.trust, num_threads=args.jobs, on_result=keep)
     except KeyboardInterrupt:
+        bar.close()
         log.close()
         done = [finished[i] for i in sorted(finished)]
         if done:
@@ -239,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except OutputError as err:
         raise SystemExit(f"evaluate.py: {err}") from None
+    bar.close()
     log.close()
     rows = summarise(results)
     print(format_table(rows))

@@ -83,6 +83,22 @@ class PeakAdhesion:
         rows = np.array([self._table[stretch_index(travel_m + r, self._starts)] for r in self._offsets])
         return peak_adhesion_forces(np.full(4, speed_mps), contact_force_n, rows, self._cg0, self._q0)
 
+    def rows(self, travel_m: np.ndarray) -> np.ndarray:
+        """The adhesion rows (k, 4, 5) under each wheel at travels (k,) (:func:`kernels.stretch_index`'s choice)."""
+        at = np.asarray(travel_m, dtype=np.float64)[:, None] + self._offsets
+        index = np.maximum(np.searchsorted(self._starts, at, side="right") - 1, 0)
+        return self._table[index]
+
+    @staticmethod
+    def many(peaks: "list[PeakAdhesion]", speed_mps: np.ndarray, contact_force_n: np.ndarray,
+             travel_m: np.ndarray) -> np.ndarray:
+        """(k, 4) N: ``peaks[i](speed_mps[i], contact_force_n[i], travel_m[i])`` for k trains of one train model
+        (the same creep coefficient and static load), in one vectorised call; the same values element by element."""
+        rows = np.concatenate([p.rows(travel_m[i:i + 1]) for i, p in enumerate(peaks)])
+        first = peaks[0]
+        speeds = np.repeat(np.asarray(speed_mps, dtype=np.float64)[:, None], 4, axis=1)
+        return peak_adhesion_forces(speeds, contact_force_n, rows, first._cg0, first._q0)
+
 
 @dataclass(frozen=True)
 class AdhesionLimit:

@@ -23,7 +23,7 @@ from .batch_simulator import BatchSimulator
 from .env import HSBrakeEnv, unbatch_infos
 from .simulator import Simulator, has_run_in
 
-__all__ = ["HSBrakeVectorEnv", "stack_infos", "with_masks"]
+__all__ = ["HSBrakeVectorEnv", "stack_infos", "with_masks", "scatter_infos", "batch_groups"]
 
 
 def with_masks(infos: dict[str, Any], n: int) -> dict[str, Any]:
@@ -72,6 +72,83 @@ def stack_infos(infos: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
     return out
 
 
+def scatter_infos(infos: dict[str, Any], rows: np.ndarray, n: int) -> dict[str, Any]:
+    """Batched infos of the envs ``rows`` (arrays with a leading axis of len(rows)) as infos of all ``n`` envs:
+    zeros elsewhere, the ``_key`` masks True at ``rows`` (recursively)."""
+    mask = np.zeros(n, dtype=np.bool_)
+    mask[rows] = True
+    out: dict[str, Any] = {}
+    for key, value in infos.items():
+        if isinstance(value, dict):
+            out[key] = scatter_infos(value, rows, n)
+        else:
+            arr = np.zeros((n, *np.shape(value)[1:]), dtype=np.asarray(value).dtype)
+            arr[rows] = value
+            out[key] = arr
+        out[f"_{key}"] = mask.copy()
+    return out
+
+
+def _autoreset_mode(value: Any) -> AutoresetMode:
+    """An AutoresetMode from itself, its value ("NextStep") or its snake-case name ("next_step"), else a ValueError."""
+    if isinstance(value, AutoresetMode):
+        return value
+    if isinstance(value, str):
+        for mode in AutoresetMode:
+            if value in (mode.value, mode.name.lower(), mode.value.lower()):
+                return mode
+    raise ValueError(f"autoreset_mode = {value!r}: must be 'next_step', 'same_step' or 'disabled' (or an AutoresetMode)")
+
+
+def batch_groups(configs: Sequence[Any]) -> list[list[int]]:
+    """The indices of ``configs`` (EnvConfig) grouped into sets that one vector env can hold (``configs=``): equal
+    but for their scenario group, and on one track model; groups in order of first appearance."""
+    import dataclasses
+
+    from .env_config import ScenarioConfig
+
+    groups: dict[Any, list[int]] = {}
+    keys: list[Any] = []
+    for i, config in enumerate(configs):
+        key = (dataclasses.replace(config, scenario=ScenarioConfig()), config.scenario.track)
+        for known in keys:
+            if known == key:
+                key = known
+                break
+        else:
+            keys.append(key)
+        groups.setdefault(id(key), []).append(i)
+    return list(groups.values())
+
+
+def _check_configs(configs: Sequence[Any], num_envs: Any, env_kwargs: dict[str, Any]) -> list[Any]:
+    """``configs`` as a list of EnvConfig that differ from the first in their scenario group alone, or a ValueError."""
+    import dataclasses
+
+    from .env_config import EnvConfig
+
+    configs = list(configs)
+    if env_kwargs:
+        raise ValueError(f"configs given with keywords {sorted(env_kwargs)}: give one or the other")
+    if not configs:
+        raise ValueError("configs is empty: give one EnvConfig per env")
+    if num_envs not in (1, len(configs)):
+        raise ValueError(f"num_envs = {num_envs!r} with {len(configs)} configs: leave num_envs out or make them agree")
+    first = configs[0]
+    for i, config in enumerate(configs):
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"configs[{i}] is a {type(config).__name__}: must be an EnvConfig")
+        if dataclasses.replace(config, scenario=first.scenario) != first:
+            groups = [f.name for f in dataclasses.fields(EnvConfig) if f.name != "scenario"
+                      and getattr(config, f.name) != getattr(first, f.name)]
+            raise ValueError(f"configs[{i}] differs from configs[0] in {groups}: the envs of one vector env share "
+                             "everything but their scenario group")
+        if config.scenario.track != first.scenario.track:
+            raise ValueError(f"configs[{i}] has track {config.scenario.track!r}, configs[0] {first.scenario.track!r}: "
+                             "one track model per vector env")
+    return configs
+
+
 class HSBrakeVectorEnv(VectorEnv):
     """N HSBrake-v0 envs stepped together (see the module docstring).
 
@@ -80,7 +157,14 @@ class HSBrakeVectorEnv(VectorEnv):
       (default: every core); ``autoreset_mode``: ``"next_step"`` (Gymnasium's default: the step after an
       episode ends resets that env and ignores its action, reward 0) or ``"same_step"`` (the env resets
       within the step that ended it; the last observation and info are in ``infos["final_obs"]`` and
-      ``infos["final_info"]``); every other keyword goes to each :class:`HSBrakeEnv` (as for ``gym.make``).
+      ``infos["final_info"]``) or ``"disabled"`` (an env whose episode ended is not stepped again until
+      ``reset(options={"reset_mask": ...})`` resets it: its observation stays the last one, its reward is 0, its
+      flags False and its infos masked out; :meth:`retire` ends episodes early the same way); every other keyword
+      goes to each :class:`HSBrakeEnv` (as for ``gym.make``).
+    - ``configs``: instead of keywords, one :class:`~brake_env.env_config.EnvConfig` per env, which may differ in
+      their scenario group alone (speed, rail, irregularity, time limit; one track model for all): the envs of one
+      evaluation, each on its own scenario, stepped in one batch. The observation, reward and actuator are the
+      same for every env.
     - ``step``: actions ``(N, 4)``; returns observations ``(N, n_obs)``, rewards, terminations and
       truncations ``(N,)`` and infos as a dict of arrays with ``_key`` masks (Gymnasium's convention).
       A NaN or infinite action raises ``ValueError`` naming its env, before any env moves.
@@ -91,25 +175,28 @@ class HSBrakeVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, num_threads: int | None = None,
-                 prewarm: bool = True, render_mode: str | None = None, **env_kwargs: Any) -> None:
+                 prewarm: bool = True, render_mode: str | None = None, configs: Sequence[Any] | None = None,
+                 **env_kwargs: Any) -> None:
+        if configs is not None:
+            configs = _check_configs(configs, num_envs, env_kwargs)
+            num_envs = len(configs)
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs = {num_envs!r} is outside the allowed range [1, inf) (an integer)")
         if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
                                                   and max_episode_steps >= 1):
             raise ValueError(f"max_episode_steps = {max_episode_steps!r} is outside the allowed range [1, inf) or None")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: must be 'next_step' or 'same_step'") from None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: must be 'next_step' or 'same_step'")
+        mode = _autoreset_mode(autoreset_mode)
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.render_mode = render_mode
-        self.envs = [HSBrakeEnv(render_mode=render_mode if i == 0 else None, **env_kwargs)
-                     for i in range(self.num_envs)]
+        if configs is None:
+            self.envs = [HSBrakeEnv(render_mode=render_mode if i == 0 else None, **env_kwargs)
+                         for i in range(self.num_envs)]
+        else:
+            self.envs = [HSBrakeEnv(config, render_mode=render_mode if i == 0 else None)
+                         for i, config in enumerate(configs)]
         first = self.envs[0]
         if not isinstance(prewarm, (bool, np.bool_)):
             raise ValueError(f"prewarm = {prewarm!r}: must be True or False")
@@ -117,9 +204,9 @@ class HSBrakeVectorEnv(VectorEnv):
         # nothing else draws from it during the episode, i.e. without sensor noise) and its 1 s run-in
         # advances in a shadow train of the batch, in parallel with the running envs, so that the
         # reset finds it done. A wrong prediction is only a cache miss: the reset runs in as usual.
-        self.prewarm = bool(prewarm) and first.sensor_noise == 0.0
+        self.prewarm = bool(prewarm) and first.sensor_noise == 0.0 and mode != AutoresetMode.DISABLED
         # the shadows also run the run-ins of an explicit reset() in parallel (exact with noise too)
-        shadows = [Simulator(first.simulator.scenario) for _ in self.envs]
+        shadows = [Simulator(env.simulator.scenario) for env in self.envs]
         self.batch = BatchSimulator([env.simulator for env in self.envs] + shadows, num_threads=num_threads)
         self._shadows = self.batch.simulators[self.num_envs:]
         self._shadow_left = np.zeros(self.num_envs, dtype=np.int64)
@@ -165,6 +252,8 @@ class HSBrakeVectorEnv(VectorEnv):
         return self._obs.copy(), stack_infos(per_env)
 
     def step(self, actions: Any):
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            return self._step_running(actions)
         n = self.num_envs
         resetting = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, np.bool_)
         run = np.flatnonzero(~resetting)
@@ -195,6 +284,42 @@ class HSBrakeVectorEnv(VectorEnv):
             infos = stack_infos(per_env)
         self._autoreset = ended if not same_step else np.zeros(n, np.bool_)
         return obs.copy(), rewards, terminations, truncations, infos
+
+    def _step_running(self, actions: Any):
+        """``step`` without autoreset: the envs whose episodes have not ended advance, the others stay as they are
+        (reward 0, flags False, infos masked out)."""
+        n = self.num_envs
+        if not self._reset_once:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        running = np.array([not env._ended for env in self.envs])
+        obs = self._obs
+        rewards = np.zeros(n)
+        terminations = np.zeros(n, dtype=np.bool_)
+        truncations = np.zeros(n, dtype=np.bool_)
+        if not running.any():
+            return obs.copy(), rewards, terminations, truncations, {}
+        run = np.flatnonzero(running)
+        obs_r, rew_r, term_r, trunc_r, infos_r, extras_r = self._advance(actions, run)
+        obs[run], rewards[run], terminations[run], truncations[run] = obs_r, rew_r, term_r, trunc_r
+        infos = with_masks(infos_r, n) if len(run) == n else scatter_infos(infos_r, run, n)
+        if any(e is not None for e in extras_r):
+            full: list[dict[str, Any] | None] = [None] * n
+            for i, extra in zip(run, extras_r):
+                full[i] = extra
+            infos.update(stack_infos(full))
+        return obs.copy(), rewards, terminations, truncations, infos
+
+    def retire(self, mask: Any) -> None:
+        """End the episodes of the envs in ``mask`` (N booleans) now, as if they had terminated: with
+        ``autoreset_mode="disabled"`` they are not stepped again until reset (an evaluation that knows an
+        episode's outcome stops paying for its simulation)."""
+        m = np.asarray(mask)
+        if m.shape != (self.num_envs,) or m.dtype != np.bool_:
+            raise ValueError(f"mask = {mask!r}: must be a bool array of shape ({self.num_envs},)")
+        if self.autoreset_mode != AutoresetMode.DISABLED:
+            raise ValueError("retire() needs autoreset_mode='disabled' (with autoreset, the next step would reset)")
+        for i in np.flatnonzero(m):
+            self.envs[i]._ended = True
 
     def _advance(self, actions: Any, run: np.ndarray):
         """Step the envs ``run`` (indices): validate their actions (a bad one raises ``ValueError``

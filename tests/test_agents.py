@@ -899,43 +899,56 @@ def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path)
     action, _ = agent.bind(env).predict(obs, None, np.array([True]))
     assert action.shape == (4,) and np.all(np.isfinite(action)) and agent.creep_floor_mps == 0.1
     policy = agent.model.policy
-    assert len(policy.mlp_extractor.policy_net) == 0 and agent._lean is not None
+    assert len(policy.mlp_extractor.policy_net) == 0 and agent._rowwise is not None
     assert [m.out_features for m in policy.mlp_extractor.value_net if hasattr(m, "out_features")] == [256, 256]
 
 
-@pytest.mark.parametrize("policy_kwargs", [{"net_arch": [16, 16]}, {"net_arch": {"pi": [], "vf": [16]}}])
+@pytest.mark.parametrize("policy_kwargs", [{"net_arch": [16, 16]}, {"net_arch": {"pi": [], "vf": [16]}},
+                                           {"net_arch": [16], "activation_fn": "relu"}])
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
 @pytest.mark.parametrize("use_sde", [False, True])
-def test_lean_deterministic_predict_is_bit_for_bit_sb3s(policy_kwargs, use_sde):
-    """The evaluation's lean path for plain PPO policies (agents.rl.loading._lean_policy) gives SB3's deterministic
-    action exactly, clip included (means pushed past both bounds), for float32 and float64 rows; policies it
-    does not cover (SAC's actor, a subclass, a squashed output) keep SB3's predict."""
+def test_rowwise_policy_is_batch_invariant_and_sb3s_action(policy_kwargs, algo, use_sde):
+    """The evaluation's deterministic action (agents.rl.policy_net): a row's action is the same bits alone and in a
+    batch of 64 (torch's is not), equal to SB3's deterministic predict to float32 rounding, clip or squash
+    included (means pushed past both bounds); policies it does not cover keep SB3's predict (None)."""
+    import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.policies import ActorCriticPolicy
 
-    from agents.rl.loading import _lean_policy
+    from agents.rl.policy_net import rowwise_policy
+    from agents.rl.recipe import policy_kwargs_from
 
     env = gym.make("HSBrakeFast-v0")
-    model = PPO("MlpPolicy", env, use_sde=use_sde, policy_kwargs=policy_kwargs, seed=0, device="cpu")
-    import torch
-
+    kwargs = policy_kwargs_from(dict(policy_kwargs))
+    if algo == "ppo":
+        model = PPO("MlpPolicy", env, use_sde=use_sde, policy_kwargs=kwargs, seed=0, device="cpu")
+        last = model.policy.action_net
+    else:
+        arch = kwargs.pop("net_arch")
+        kwargs["net_arch"] = arch["pi"] if isinstance(arch, dict) else arch
+        model = SAC("MlpPolicy", env, use_sde=use_sde, policy_kwargs=kwargs, seed=0, device="cpu", buffer_size=100)
+        last = [m for m in model.policy.actor.mu.modules() if isinstance(m, torch.nn.Linear)][0]
     with torch.no_grad():
-        model.policy.action_net.bias.copy_(torch.tensor([3.0, -3.0, 0.2, 0.0]))
-    act = _lean_policy(model)
+        last.bias.copy_(torch.tensor([3.0, -3.0, 0.2, 0.0]))
+    act = rowwise_policy(model)
     assert act is not None
     rows = np.random.default_rng(1).normal(0.0, 2.0, (64, env.observation_space.shape[0]))
-    for batch in (rows.astype(np.float32), rows, rows[:1].astype(np.float32)):
-        lean = act(batch)
-        assert lean.dtype == np.float32 and lean.shape == (batch.shape[0], 4)
-        assert np.array_equal(lean, model.predict(batch, deterministic=True)[0])
-    assert np.any(lean == 1.0) and np.any(lean == -1.0)
-    assert _lean_policy(SAC("MlpPolicy", env, seed=0, device="cpu", buffer_size=100)) is None
-    assert _lean_policy(PPO("MlpPolicy", env, use_sde=True, policy_kwargs={"squash_output": True}, seed=0,
-                            device="cpu")) is None
+    batch = act(rows.astype(np.float32))
+    alone = np.concatenate([act(rows[i:i + 1]) for i in range(64)])
+    assert batch.dtype == np.float32 and batch.shape == (64, 4)
+    assert np.array_equal(batch, alone)
+    sb3 = np.concatenate([model.predict(rows[i:i + 1].astype(np.float32), deterministic=True)[0] for i in range(64)])
+    np.testing.assert_allclose(batch, sb3, rtol=0, atol=2e-6)
+    assert batch.max() > 0.95 and batch.min() < -0.95       # (gSDE SAC clips its mean to +-2: tanh(2) = 0.964)
+    if algo == "ppo":
+        assert np.any(batch == 1.0) and np.any(batch == -1.0)
+        assert rowwise_policy(PPO("MlpPolicy", env, use_sde=True, policy_kwargs={"squash_output": True}, seed=0,
+                                  device="cpu")) is None
 
-    class Subclass(ActorCriticPolicy):                   # a subclass's actor may differ
-        pass
+        class Subclass(ActorCriticPolicy):                   # a subclass's actor may differ
+            pass
 
-    assert _lean_policy(PPO(Subclass, env, seed=0, device="cpu")) is None
+        assert rowwise_policy(PPO(Subclass, env, seed=0, device="cpu")) is None
 
 
 def test_protocol_scoring_without_measurements_keeps_distance_locks_and_return():

@@ -9,13 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from brake_env.batch_simulator import BatchSimulator, max_threads
+from brake_env.batch_simulator import BatchSimulator
+from brake_env.layout import S_S
 
-from ..base import Controller
+from ..base import Controller, ScenarioValues
 from .slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
 
 __all__ = ["ConstantTorque", "OptimalConstantTorque", "WheelSlideProtection", "SlipPI", "CreepOracle",
-           "optimal_constant_torque", "lock_flags", "best_creep_target", "creep_target_distances"]
+           "optimal_constant_torque", "optimal_constant_torques", "lock_flags", "lock_flags_many", "SEARCH_POINTS",
+           "best_creep_targets", "creep_target_runs", "best_creep_target", "creep_target_distances"]
 
 
 class ConstantTorque(Controller):
@@ -29,7 +31,7 @@ class ConstantTorque(Controller):
         self.name = f"constant:{self.torque_nm:g}"
 
     def torques(self, quantities, memory):
-        return np.full(4, self.torque_nm)
+        return np.full((quantities["wheel_speed_rad_s"].shape[0], 4), self.torque_nm)
 
 
 # ---------------------------------------------------------------- the paper's optimal torque
@@ -55,56 +57,110 @@ def lock_flags(scenario, torques_nm, chunk_s: float = 0.05) -> np.ndarray:
     cores), and a train leaves the batch as soon as a wheel locks: a locking run costs only its
     time to the lock. A run that neither locks nor stops within ``max_duration_s`` counts as not
     locking (it is a train too weakly braked to stop in time)."""
-    torques = np.atleast_1d(np.asarray(torques_nm, dtype=np.float64))
-    batch = BatchSimulator([scenario] * torques.shape[0])
-    tb = np.repeat(torques[:, None], 4, axis=1)
-    steps = scenario.numerics.steps(chunk_s)
-    limit = scenario.numerics.max_duration_s
-    locked = np.zeros(torques.shape[0], dtype=np.bool_)
-    running = np.ones(torques.shape[0], dtype=np.bool_)
-    while running.any():
-        batch.advance_steps(tb, steps, mask=running)
-        locked |= running & (batch.locked_time_s.max(axis=1) > 0.0)
-        for i, sim in enumerate(batch.simulators):
-            if running[i] and (locked[i] or sim.stopped or sim.time_s >= limit):
-                running[i] = False
-    return locked
+    return lock_flags_many([(scenario, torques_nm)], chunk_s)[0]
+
+
+def lock_flags_many(jobs, chunk_s: float = 0.05) -> list[np.ndarray]:
+    """:func:`lock_flags` for many (scenario, torques) jobs, all their runs in one batch per model (train, track,
+    contact, numerics and track model: what the trains of a batch share)."""
+    trains, tbs, owner = [], [], []
+    for j, (scenario, torques_nm) in enumerate(jobs):
+        torques = np.atleast_1d(np.asarray(torques_nm, dtype=np.float64))
+        trains += [scenario] * torques.shape[0]
+        tbs.append(np.repeat(torques[:, None], 4, axis=1))
+        owner += [j] * torques.shape[0]
+    owner_a = np.array(owner)
+    tb_all = np.concatenate(tbs)
+    locked = np.zeros(len(trains), dtype=np.bool_)
+    groups: dict[tuple, list[int]] = {}           # a batch shares its model (brake_env.batch_simulator)
+    for i, sc in enumerate(trains):
+        groups.setdefault((sc.train, sc.track, sc.contact, sc.numerics, sc.track_model), []).append(i)
+    for rows in groups.values():
+        rows = np.asarray(rows)
+        scenarios = [trains[r] for r in rows]
+        batch = BatchSimulator(scenarios)
+        tb = tb_all[rows]
+        steps = scenarios[0].numerics.steps(chunk_s)
+        limits = np.array([sc.numerics.max_duration_s for sc in scenarios])
+        lock = np.zeros(len(rows), dtype=np.bool_)
+        running = np.ones(len(rows), dtype=np.bool_)
+        while running.any():
+            batch.advance_steps(tb, steps, mask=running)
+            lock |= running & (batch.locked_time_s.max(axis=1) > 0.0)
+            for i, sim in enumerate(batch.simulators):
+                if running[i] and (lock[i] or sim.stopped or sim.time_s >= limits[i]):
+                    running[i] = False
+        locked[rows] = lock
+    return [locked[owner_a == j] for j in range(len(jobs))]
+
+
+# the torques tried per round of the search: fixed (not one per core) so that the result does not depend on the
+# machine; the searches of many scenarios side by side fill the cores
+SEARCH_POINTS = 2
 
 
 def optimal_constant_torque(scenario, tolerance_nm: float = 10.0, high_nm: float = 25e3,
-                            use_cache: bool = True, points: int | None = None) -> float:
+                            use_cache: bool = True, points: int = SEARCH_POINTS) -> float:
     """The largest constant torque (all wheels, N m) at which no wheel ever locks, to ``tolerance_nm``.
 
-    A multi-section search: each round tries ``points`` torques spread over the bracket at once
-    (default: one per core, at least 2) with :func:`lock_flags`, and keeps the sub-bracket between
-    the strongest torque that did not lock and the weakest that did. Cached in memory and on disk
-    (``$HSBRAKE_CACHE`` or ``~/.cache/hsbrake``) by the scenario's hash.
+    A multi-section search: each round tries ``points`` torques spread over the bracket at once with
+    :func:`lock_flags`, and keeps the sub-bracket between the strongest torque that did not lock and the weakest
+    that did. Cached on disk (``$HSBRAKE_CACHE`` or ``~/.cache/hsbrake``) by the scenario's hash.
     """
-    key = f"{scenario_key(scenario)}:{tolerance_nm:g}:{high_nm:g}"
-    k = max(2, max_threads()) if points is None else int(points)
-    if k < 1:
-        raise ValueError(f"points = {points!r} is outside the allowed range [1, inf)")
+    return optimal_constant_torques([scenario], tolerance_nm, high_nm, use_cache, points)[0]
 
-    def search() -> float:
-        lo, hi = 0.0, float(high_nm)
-        if not lock_flags(scenario, [hi])[0]:
-            return hi
-        while hi - lo > tolerance_nm:
-            trial = lo + (hi - lo) * np.arange(1, k + 1) / (k + 1)
-            flags = lock_flags(scenario, trial)
-            first = int(np.argmax(flags)) if flags.any() else k
-            lo = trial[first - 1] if first > 0 else lo
-            hi = trial[first] if first < k else hi
-        return float(lo)
 
-    return _disk_cached("optimal_constant_torque.json", key, search, use_cache)
+def optimal_constant_torques(scenarios, tolerance_nm: float = 10.0, high_nm: float = 25e3, use_cache: bool = True,
+                             points: int = SEARCH_POINTS) -> list[float]:
+    """:func:`optimal_constant_torque` of each scenario, the searches of all uncached ones side by side (each
+    round's trials of every scenario in one batch, :func:`lock_flags_many`): the same torques as one search
+    at a time."""
+    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 1:
+        raise ValueError(f"points = {points!r} is outside the allowed range [1, inf) (an integer)")
+    k = int(points)
+    keys = [f"{scenario_key(sc)}:{tolerance_nm:g}:{high_nm:g}" for sc in scenarios]
+    found: dict[str, float] = {}
+    todo: dict[str, dict] = {}
+    for sc, key in zip(scenarios, keys):
+        if key in found or key in todo:
+            continue
+        cached = _disk_cached("optimal_constant_torque.json", key, None, use_cache) if use_cache else None
+        if cached is not None:
+            found[key] = cached
+        else:
+            todo[key] = {"scenario": sc, "lo": 0.0, "hi": float(high_nm), "first": True, "open": True}
+    while any(job["open"] for job in todo.values()):
+        live = [key for key, job in todo.items() if job["open"]]
+        trials = {}
+        for key in live:
+            job = todo[key]
+            trials[key] = (np.array([job["hi"]]) if job["first"]
+                           else job["lo"] + (job["hi"] - job["lo"]) * np.arange(1, k + 1) / (k + 1))
+        flags_all = lock_flags_many([(todo[key]["scenario"], trials[key]) for key in live])
+        for key, flags in zip(live, flags_all):
+            job, trial = todo[key], trials[key]
+            if job["first"]:
+                job["first"] = False
+                if not flags[0]:            # the strongest torque does not lock: it is the answer
+                    job["lo"], job["open"] = job["hi"], False
+                    continue
+            else:
+                first = int(np.argmax(flags)) if flags.any() else k
+                job["lo"] = trial[first - 1] if first > 0 else job["lo"]
+                job["hi"] = trial[first] if first < k else job["hi"]
+            if job["hi"] - job["lo"] <= tolerance_nm:
+                job["open"] = False
+    for key, job in todo.items():
+        found[key] = _disk_cached("optimal_constant_torque.json", key, lambda v=float(job["lo"]): v, use_cache)
+    return [found[key] for key in keys]
 
 
 def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float:
     """``compute()``, kept on disk as one file per key, ``$HSBRAKE_CACHE/NAME/KEY.json`` (NAME: ``filename``
     without its suffix), written atomically: concurrent searches of different keys lose nothing, and a reader never
     sees half an entry. An entry that is not a finite number is recomputed with a warning naming it, and
-    rewritten; a cache that cannot be written is warned about and the search's result used as it is."""
+    rewritten; a cache that cannot be written is warned about and the search's result used as it is. With
+    ``compute`` None, only a look-up: None when there is no valid entry."""
     import math
     import warnings
 
@@ -119,6 +175,8 @@ def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float:
             return float(value)
         except (OSError, ValueError, KeyError, TypeError) as err:
             warnings.warn(f"{path}: corrupt cache entry ({err}); searching again and rewriting it", stacklevel=2)
+    if compute is None:
+        return None
     value = float(compute())
     if use_cache:
         try:
@@ -129,7 +187,7 @@ def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float:
 
 
 class OptimalConstantTorque(Controller):
-    """For the episode's scenario, the largest constant torque with no wheel lock (bisection, cached)."""
+    """For the episode's scenario, the largest constant torque with no wheel lock (a search, cached)."""
 
     name = "optimal-constant"
 
@@ -139,23 +197,41 @@ class OptimalConstantTorque(Controller):
         super().__init__()
         self.tolerance_nm = tolerance_nm
         self.rail = rail
-        self.torque_nm = None
+        self.rows = ScenarioValues()
         if rail is not None:
             self.name = f"optimal-constant-{rail}"
 
-    def on_reset(self, env, info) -> None:
+    def _scenario(self, env):
         from brake_env.params import as_rail_condition
 
         u = env.unwrapped if hasattr(env, "unwrapped") else env
         scenario = u.simulator.scenario
-        if self.rail is not None:
-            scenario = scenario.replace(rail=as_rail_condition(self.rail))
-        self.torque_nm = optimal_constant_torque(scenario, self.tolerance_nm, u.max_torque_nm)
+        return scenario.replace(rail=as_rail_condition(self.rail)) if self.rail is not None else scenario
+
+    def on_reset(self, env, info, index: int = 0) -> None:
+        u = env.unwrapped if hasattr(env, "unwrapped") else env
+        self.rows.set(index, optimal_constant_torque(self._scenario(env), self.tolerance_nm, u.max_torque_nm))
+
+    def on_reset_batch(self, envs, infos) -> None:
+        """The searches of every row's scenario side by side (:func:`optimal_constant_torques`)."""
+        us = [e.unwrapped if hasattr(e, "unwrapped") else e for e in envs]
+        highs = {u.max_torque_nm for u in us}
+        if len(highs) != 1:
+            return super().on_reset_batch(envs, infos)
+        values = optimal_constant_torques([self._scenario(u) for u in us], self.tolerance_nm, highs.pop())
+        for i, value in enumerate(values):
+            self.rows.set(i, value)
+
+    @property
+    def torque_nm(self) -> float | None:
+        """The torque of row 0 (a lone env's), None before its first episode."""
+        return self.rows.values.get(0)
 
     def torques(self, quantities, memory):
-        if self.torque_nm is None:
-            self.on_reset(self.env, {})
-        return np.full(4, self.torque_nm)
+        n = quantities["wheel_speed_rad_s"].shape[0]
+        t = self.rows.rows(n, lambda: optimal_constant_torque(self._scenario(self.env), self.tolerance_nm,
+                                                               self.max_torque_nm))
+        return np.repeat(t[:, None], 4, axis=1)
 
 
 # ---------------------------------------------------------------- wheel-slide protection
@@ -187,42 +263,40 @@ class WheelSlideProtection(Controller):
         self.low_speed = low_speed_mps
         self.inhibit_speed = inhibit_speed_mps
 
-    def initial_memory(self):
-        return {"v_ref": None, "prev_speed": None, "command": np.zeros(4), "mode": np.zeros(4, dtype=int),
-                "hold_left": np.zeros(4)}
+    def initial_memory(self, n):
+        return {"started": np.zeros(n, dtype=bool), "v_ref": np.zeros(n), "prev_speed": np.zeros((n, 4)),
+                "command": np.zeros((n, 4)), "mode": np.zeros((n, 4), dtype=np.int64), "hold_left": np.zeros((n, 4))}
 
     def torques(self, q, m):
         speed = q["wheel_speed_rad_s"] * self.rw            # wheel circumferential speeds (m/s)
-        fastest = float(speed.max())
-        if m["v_ref"] is None:
-            m["v_ref"] = fastest
-            m["prev_speed"] = speed.copy()
-        m["v_ref"] = max(fastest, m["v_ref"] - self.reference_decel * self.dt)
-        v_ref = max(m["v_ref"], 0.5)
-        slip = (v_ref - speed) / v_ref
+        fastest = speed.max(axis=1)
+        new = ~m["started"]
+        m["v_ref"][new] = fastest[new]
+        m["prev_speed"][new] = speed[new]
+        m["started"][:] = True
+        m["v_ref"] = np.maximum(fastest, m["v_ref"] - self.reference_decel * self.dt)
+        v_ref = np.maximum(m["v_ref"], 0.5)
+        slip = (v_ref[:, None] - speed) / v_ref[:, None]
         wheel_decel = (m["prev_speed"] - speed) / self.dt
         m["prev_speed"] = speed.copy()
-        cmd = m["command"]
-        if m["v_ref"] < self.inhibit_speed:
-            return cmd.copy()           # inhibited: hold the last modulated torques to the stop
-        apply_rate = self.apply_rate * min(1.0, v_ref / self.low_speed)
-        for i in range(4):
-            mode = m["mode"][i]                 # 0 apply, 1 release, 2 hold
-            if slip[i] > self.slip_release or wheel_decel[i] > self.decel_release:
-                mode = 1
-            elif mode == 1 and slip[i] < self.slip_release and wheel_decel[i] < 0.0:
-                mode = 2
-                m["hold_left"][i] = self.hold_s
-            elif mode == 2:
-                m["hold_left"][i] -= self.dt
-                if m["hold_left"][i] <= 0.0 and slip[i] < self.slip_reapply:
-                    mode = 0
-            m["mode"][i] = mode
-            if mode == 0:
-                cmd[i] = min(self.demand_nm, cmd[i] + apply_rate * self.dt) if cmd[i] > 0 else \
-                    min(self.demand_nm, 0.4 * self.demand_nm)
-            elif mode == 1:
-                cmd[i] = max(0.0, cmd[i] - self.release_rate * self.dt)
+        cmd, mode, hold = m["command"], m["mode"], m["hold_left"]
+        # rows below the inhibit speed hold their last modulated torques to the stop
+        live = np.broadcast_to((m["v_ref"] >= self.inhibit_speed)[:, None], slip.shape)
+        apply_rate = self.apply_rate * np.minimum(1.0, v_ref / self.low_speed)
+        release = live & ((slip > self.slip_release) | (wheel_decel > self.decel_release))
+        to_hold = live & ~release & (mode == 1) & (slip < self.slip_release) & (wheel_decel < 0.0)
+        holding = live & ~release & (mode == 2)
+        hold[to_hold] = self.hold_s
+        hold[holding] -= self.dt
+        mode[release] = 1                   # 0 apply, 1 release, 2 hold
+        mode[to_hold] = 2
+        mode[holding & (hold <= 0.0) & (slip < self.slip_reapply)] = 0
+        applying = live & (mode == 0)
+        raised = np.where(cmd > 0, np.minimum(self.demand_nm, cmd + (apply_rate * self.dt)[:, None]),
+                          min(self.demand_nm, 0.4 * self.demand_nm))
+        cmd[applying] = raised[applying]
+        releasing = live & (mode == 1)
+        cmd[releasing] = np.maximum(0.0, cmd - self.release_rate * self.dt)[releasing]
         return cmd.copy()
 
 
@@ -245,20 +319,25 @@ class SlipPI(Controller):
         self.kp, self.ki = kp_nm, ki_nm_s
         self.reference_decel = reference_decel_mps2
 
-    def initial_memory(self):
-        return {"integral": None, "v_ref": None}
+    def initial_memory(self, n):
+        return {"integral": np.full((n, 4), INITIAL_TORQUE_NM), "v_ref": np.zeros(n), "started": np.zeros(n, bool)}
+
+    def target_rows(self, n: int, memory) -> np.ndarray | float:
+        """The creep target of each row: ``memory["target"]`` (n, 1) where a search set one, else ``target``."""
+        return memory["target"] if "target" in memory else self.target
 
     def torques(self, q, m):
         speed = q["wheel_speed_rad_s"] * self.rw
         if "train_speed_mps" in q:
-            v = float(q["train_speed_mps"])
+            v = q["train_speed_mps"]
         else:
-            fastest = float(speed.max())
-            m["v_ref"] = fastest if m["v_ref"] is None else max(fastest, m["v_ref"] - self.reference_decel * self.dt)
+            fastest = speed.max(axis=1)
+            new = ~m["started"]
+            m["v_ref"] = np.where(new, fastest, np.maximum(fastest, m["v_ref"] - self.reference_decel * self.dt))
+            m["started"][:] = True
             v = m["v_ref"]
-        if m["integral"] is None:
-            m["integral"] = np.full(4, INITIAL_TORQUE_NM)     # start from a moderate torque
-        return creep_pi_torques(m.get("target", self.target), q["wheel_speed_rad_s"], np.asarray(v), m["integral"],
+        n = speed.shape[0]
+        return creep_pi_torques(self.target_rows(n, m), q["wheel_speed_rad_s"], np.asarray(v), m["integral"],
                                 self.rw, self.dt, self.max_torque_nm, self.kp, self.ki)
 
 
@@ -282,63 +361,117 @@ def _episode_env_kwargs(env) -> dict:
 def creep_target_distances(env_kwargs: dict, targets, max_steps: int = 60000) -> tuple[np.ndarray, np.ndarray]:
     """Braking distance (m, inf if not stopped) and total wheel-seconds locked of the slip controller
     at each constant creep target, all targets run side by side in one batched vector env."""
-    from brake_env.vector_env import HSBrakeVectorEnv
+    return creep_target_runs([(env_kwargs, targets)], max_steps, prune=False)[0]
 
-    targets = np.asarray(targets, dtype=np.float64)
-    n = targets.shape[0]
-    venv = HSBrakeVectorEnv(num_envs=n, prewarm=False, **env_kwargs)
-    env0 = venv.envs[0]
-    pi = SlipPI().bind(env0)
-    memory = [dict(pi.initial_memory(), target=float(t)) for t in targets]
-    obs, _ = venv.reset(seed=0)
-    distance = np.full(n, np.inf)
-    locked = np.zeros(n)
-    done = np.zeros(n, dtype=np.bool_)
-    for _ in range(max_steps):
-        decoded = env0.decode_observation(obs)
-        actions = np.zeros((n, 4), dtype=np.float32)
-        for i in np.flatnonzero(~done):
-            q = {k: v[i] for k, v in decoded.items()}
-            actions[i] = env0.torque_to_action(pi.torques(q, memory[i]))
-        obs, _, term, trunc, info = venv.step(actions)
-        for i in np.flatnonzero((term | trunc) & ~done):
-            summary = venv.envs[i].braking_summary()
-            if summary["stopped"]:
-                distance[i] = summary["braking_distance_m"]
-            locked[i] = float(np.sum(summary["locked_duration_s"]))
-            done[i] = True
-        if done.all():
-            break
-    venv.close()
-    return distance, locked
+
+def creep_target_runs(jobs, max_steps: int = 60000, prune: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`creep_target_distances` for many (env keywords, targets) jobs, every run of every job in one batch
+    per group of compatible envs (:func:`brake_env.vector_env.batch_groups`). With ``prune`` a run leaves the
+    batch once it cannot be its job's best: a wheel has locked (the search scores it inf), or it has travelled
+    farther than a run of its job that stopped without a lock; its distance then reads inf and its locked time
+    is what it had (the search's choice is unchanged: only strictly worse runs are cut short)."""
+    from brake_env.env_config import EnvConfig
+    from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
+
+    configs, owner, seeds, target_list = [], [], [], []
+    for j, (kwargs, targets) in enumerate(jobs):
+        cfg = EnvConfig().replace(**kwargs)
+        for i, t in enumerate(np.asarray(targets, dtype=np.float64)):
+            configs.append(cfg)
+            owner.append(j)
+            seeds.append(i)                    # as one vector env per job reset with seed 0 did
+            target_list.append(float(t))
+    owner_a = np.array(owner)
+    distance = np.full(len(configs), np.inf)
+    locked = np.zeros(len(configs))
+    for rows in batch_groups(configs):
+        rows = np.asarray(rows)
+        venv = HSBrakeVectorEnv(configs=[configs[r] for r in rows], prewarm=False, autoreset_mode="disabled")
+        n = len(rows)
+        pi = SlipPI().bind(venv.envs[0])
+        memory = pi.initial_memory(n)
+        memory["target"] = np.array([target_list[r] for r in rows])[:, None]
+        obs, _ = venv.reset(seed=[seeds[r] for r in rows])
+        done = np.zeros(n, dtype=np.bool_)
+        jobs_here = owner_a[rows]
+        best = {j: np.inf for j in set(jobs_here.tolist())}
+        for _ in range(max_steps):
+            obs, _, term, trunc, _ = venv.step(pi.predict(obs, memory)[0])
+            for i in np.flatnonzero((term | trunc) & ~done):
+                summary = venv.envs[i].braking_summary()
+                lock = float(np.sum(summary["locked_duration_s"]))
+                if summary["stopped"]:
+                    distance[rows[i]] = summary["braking_distance_m"]
+                    if lock == 0.0:
+                        best[jobs_here[i]] = min(best[jobs_here[i]], summary["braking_distance_m"])
+                locked[rows[i]] = lock
+                done[i] = True
+            if prune:
+                sc = venv.batch.state["sc"][:n]
+                lock_now = venv.batch.locked_time_s[:n].sum(axis=1)
+                limit = np.array([best[j] for j in jobs_here])
+                cut = ~done & ((lock_now > 0.0) | (sc[:, S_S] > limit))
+                if cut.any():
+                    locked[rows[cut]] = lock_now[cut]
+                    done |= cut
+                    venv.retire(cut)
+            if done.all():
+                break
+        venv.close()
+    return [(distance[owner_a == j], locked[owner_a == j]) for j in range(len(jobs))]
+
+
+def _creep_key(env, lo, hi, points, rounds) -> str:
+    u = env.unwrapped if hasattr(env, "unwrapped") else env
+    return (f"creep:{scenario_key(u.simulator.scenario)}:{u.control_interval_s:g}:{u.max_torque_nm:g}:"
+            f"{u.observe_train_speed}:{lo:g}:{hi:g}:{points}:{rounds}")
+
+
+def best_creep_targets(envs, lo: float = 0.004, hi: float = 0.12, points: int = 8, rounds: int = 3,
+                       use_cache: bool = True) -> list[float]:
+    """:func:`best_creep_target` for the current episode of each env, the searches of every uncached scenario
+    side by side: each round's grids of all of them in one batch, runs cut short once they cannot win
+    (:func:`creep_target_runs` with ``prune``). The same targets as one search at a time."""
+    keys = [_creep_key(env, lo, hi, points, rounds) for env in envs]
+    found: dict[str, float] = {}
+    todo: dict[str, dict] = {}
+    for env, key in zip(envs, keys):
+        if key in found or key in todo:
+            continue
+        cached = _disk_cached("creep_oracle.json", key, None, use_cache) if use_cache else None
+        if cached is not None:
+            found[key] = cached
+        else:
+            todo[key] = {"kwargs": _episode_env_kwargs(env), "grid": np.geomspace(lo, hi, points), "best_t": None,
+                         "best_d": np.inf, "rounds": 0, "open": True}
+    while any(job["open"] for job in todo.values()):
+        live = [key for key, job in todo.items() if job["open"]]
+        results = creep_target_runs([(todo[key]["kwargs"], todo[key]["grid"]) for key in live], prune=True)
+        for key, (dist, lock) in zip(live, results):
+            job = todo[key]
+            score = np.where(lock > 0.0, np.inf, dist)
+            k = int(np.argmin(score))
+            if score[k] < job["best_d"]:
+                job["best_t"], job["best_d"] = float(job["grid"][k]), float(score[k])
+            job["rounds"] += 1
+            if not np.isfinite(score[k]) or job["rounds"] == rounds:
+                job["open"] = False
+                continue
+            ratio = job["grid"][1] / job["grid"][0]
+            job["grid"] = np.geomspace(job["grid"][k] / ratio, job["grid"][k] * ratio, points)
+    for key, job in todo.items():
+        value = float(lo) if job["best_t"] is None else job["best_t"]     # every target locked: the gentlest one
+        found[key] = _disk_cached("creep_oracle.json", key, lambda v=value: v, use_cache)
+    return [found[key] for key in keys]
 
 
 def best_creep_target(env, lo: float = 0.004, hi: float = 0.12, points: int = 8, rounds: int = 3,
                       use_cache: bool = True) -> float:
     """The constant creep target (all wheels) at which the slip controller stops shortest with no
     wheel locked, for ``env``'s current episode: a grid of ``points`` log-spaced targets, refined
-    ``rounds - 1`` times around the best, each grid one batched run. Cached like the optimal torque."""
-    kwargs = _episode_env_kwargs(env)
-    u = env.unwrapped if hasattr(env, "unwrapped") else env
-    key = (f"creep:{scenario_key(u.simulator.scenario)}:{u.control_interval_s:g}:{u.max_torque_nm:g}:"
-           f"{u.observe_train_speed}:{lo:g}:{hi:g}:{points}:{rounds}")
-
-    def search() -> float:
-        grid = np.geomspace(lo, hi, points)
-        best_t, best_d = None, np.inf
-        for _ in range(rounds):
-            dist, locked = creep_target_distances(kwargs, grid)
-            score = np.where(locked > 0.0, np.inf, dist)
-            k = int(np.argmin(score))
-            if score[k] < best_d:
-                best_t, best_d = float(grid[k]), float(score[k])
-            if not np.isfinite(score[k]):
-                break
-            ratio = grid[1] / grid[0]
-            grid = np.geomspace(grid[k] / ratio, grid[k] * ratio, points)
-        return float(lo) if best_t is None else best_t        # every target locked: the gentlest one
-
-    return _disk_cached("creep_oracle.json", key, search, use_cache)
+    ``rounds - 1`` times around the best, each grid one batched run (runs that cannot win are cut short).
+    Cached like the optimal torque."""
+    return best_creep_targets([env], lo, hi, points, rounds, use_cache)[0]
 
 
 class CreepOracle(SlipPI):
@@ -350,12 +483,24 @@ class CreepOracle(SlipPI):
 
     def __init__(self) -> None:
         super().__init__()
-        self.target = None
+        self.rows = ScenarioValues()
 
-    def on_reset(self, env, info) -> None:
-        self.target = best_creep_target(env)
+    @property
+    def target(self) -> float | None:
+        """The target of row 0 (a lone env's), None before its first episode."""
+        return self.rows.values.get(0)
 
-    def torques(self, q, m):
-        if self.target is None:
-            self.on_reset(self.env, {})
-        return super().torques(q, m)
+    @target.setter
+    def target(self, value) -> None:          # SlipPI's constructor sets a default: the oracle has none
+        pass
+
+    def on_reset(self, env, info, index: int = 0) -> None:
+        self.rows.set(index, best_creep_target(env))
+
+    def on_reset_batch(self, envs, infos) -> None:
+        """The searches of every row's scenario side by side (:func:`best_creep_targets`)."""
+        for i, value in enumerate(best_creep_targets(list(envs))):
+            self.rows.set(i, value)
+
+    def target_rows(self, n, memory):
+        return self.rows.rows(n, lambda: best_creep_target(self.env))[:, None]

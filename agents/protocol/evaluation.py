@@ -18,7 +18,8 @@ import numpy as np
 
 from brake_env.limits import PeakAdhesion, adhesion_limit
 
-__all__ = ["EpisodeResult", "run_episode", "evaluate_case", "summarise", "format_table", "comparison_table", "TABLE_COLUMNS"]
+__all__ = ["EpisodeResult", "EpisodeMeter", "run_episode", "run_episodes", "env_config_for", "evaluate_case",
+           "evaluate_cases_batched", "summarise", "format_table", "comparison_table", "TABLE_COLUMNS"]
 
 
 @dataclass
@@ -51,54 +52,170 @@ def scenario_label(sc: dict[str, Any]) -> str:
     return f"{sc['initial_speed_mps']:g} m/s {sc['rail']}"
 
 
+class EpisodeMeter:
+    """The per-step measurements of a batch of k episodes (one per simulator): maximum creep and adhesion
+    utilisation above the lock cut-off, and the speed series every ``record_every`` steps. Row by row (the
+    arithmetic of row i never depends on the others), so a batch of one and a batch of many measure alike."""
+
+    def __init__(self, sims: list[Any], record_every: int = 5, measure: bool = True) -> None:
+        self.sims = sims
+        self.peaks = [PeakAdhesion(sim.scenario) for sim in sims]
+        self.cutoff = np.array([sim.scenario.numerics.lock_cutoff_speed_mps for sim in sims])
+        self.record_every, self.measure = record_every, measure
+        k = len(sims)
+        self.steps = np.zeros(k, dtype=np.int64)
+        self.max_creep = np.zeros(k)
+        self.used: list[list[float]] = [[] for _ in range(k)]
+        self.avail: list[list[float]] = [[] for _ in range(k)]
+        self.series = [{"t_s": [0.0], "speed_mps": [sim.speed_mps], "wheel_speed_rad_s": [sim.wheel_speed_rad_s.tolist()],
+                        "wheel_radius_m": sim.scenario.train.Rw} for sim in sims]
+
+    def step(self, rows: np.ndarray, info: dict[str, np.ndarray], ended: np.ndarray) -> None:
+        """After a step of the episodes ``rows``: ``info`` holds their step infos as arrays (len(rows), ...) and
+        ``ended`` which of them ended with it."""
+        self.steps[rows] += 1
+        v = info["speed_mps"]
+        if self.measure:
+            hot = np.flatnonzero(v > self.cutoff[rows])
+            if hot.size:
+                at = rows[hot]
+                self.max_creep[at] = np.maximum(self.max_creep[at], np.abs(info["creep"][hot]).max(axis=1))
+                peak = PeakAdhesion.many([self.peaks[r] for r in at], v[hot], info["contact_force_n"][hot],
+                                         info["travel_m"][hot])
+                used = info["adhesion_force_n"][hot].sum(axis=1)
+                avail = peak.sum(axis=1)
+                for j, r in enumerate(at):
+                    self.used[r].append(float(used[j]))
+                    self.avail[r].append(float(avail[j]))
+        for j in np.flatnonzero((self.steps[rows] % self.record_every == 0) | ended):
+            series = self.series[rows[j]]
+            series["t_s"].append(float(info["time_s"][j]))
+            series["speed_mps"].append(float(v[j]))
+            series["wheel_speed_rad_s"].append(info["wheel_speed_rad_s"][j].tolist())
+
+    def result(self, i: int, agent_name: str, seed: int, summary: dict[str, Any], episode_return: float) -> EpisodeResult:
+        """The EpisodeResult of row i once its episode has ended (``summary``: its env's braking summary)."""
+        scenario = self.sims[i].scenario
+        limit = adhesion_limit(scenario).braking_distance_m
+        dist = summary["braking_distance_m"]
+        avail = self.avail[i]
+        return EpisodeResult(
+            agent=agent_name, scenario=summary["scenario"], seed=seed,
+            stopped=summary["stopped"], braking_distance_m=dist, braking_time_s=summary["braking_time_s"],
+            locked_duration_s=summary["locked_duration_s"],
+            max_creep=float(self.max_creep[i]) if self.measure else math.nan,
+            adhesion_utilisation=float(np.sum(self.used[i]) / np.sum(avail)) if avail else math.nan,
+            daf_leading=summary["daf"][0], daf_trailing=summary["daf"][3], limit_distance_m=limit,
+            over_limit_pct=(100.0 * (dist / limit - 1.0)) if dist else None, episode_return=float(episode_return),
+            lock_time_s=summary["lock_time_s"], series=self.series[i])
+
+
+_METER_KEYS = ("speed_mps", "creep", "contact_force_n", "travel_m", "adhesion_force_n", "time_s", "wheel_speed_rad_s")
+
+
 def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5, measure: bool = True) -> EpisodeResult:
-    """Run one episode with ``agent`` (SB3 predict protocol) from ``env.reset(seed=seed)``. With
-    ``measure`` false the per-step measurements (maximum creep, adhesion utilisation) are skipped and
-    read NaN: the distances, lock times and return are the same, for the protocol's scoring, which needs
-    only those."""
+    """Run one episode with ``agent`` (SB3 predict protocol) from ``env.reset(seed=seed)``: the one-env path, step
+    by step through ``env`` and its wrappers. With ``measure`` false the per-step measurements (maximum creep,
+    adhesion utilisation) are skipped and read NaN: the distances, lock times and return are the same, for the
+    protocol's scoring, which needs only those. :func:`run_episodes` runs many episodes in one batch with the
+    same results, bit for bit."""
     u = env.unwrapped
     agent.bind(env)
     obs, info = env.reset(seed=seed)
-    agent.on_reset(env, info)
-    sim = u.simulator
-    scenario = sim.scenario
-    tr = scenario.train
-    peak_adhesion = PeakAdhesion(scenario)
-    cutoff = scenario.numerics.lock_cutoff_speed_mps
-    state, start, ret, k = None, True, 0.0, 0
-    max_creep = 0.0
-    used, avail = [], []
-    series = {"t_s": [0.0], "speed_mps": [sim.speed_mps], "wheel_speed_rad_s": [sim.wheel_speed_rad_s.tolist()],
-              "wheel_radius_m": tr.Rw}
+    agent.on_reset(env, info, 0)
+    meter = EpisodeMeter([u.simulator], record_every, measure)
+    state, start, ret = None, True, 0.0
+    one = np.zeros(1, dtype=np.int64)
     while True:
         action, state = agent.predict(obs, state, np.array([start]), True)
         start = False
         obs, reward, terminated, truncated, info = env.step(action)
         ret += reward
-        k += 1
-        v = info["speed_mps"]
-        if measure and v > cutoff:
-            max_creep = max(max_creep, float(np.max(np.abs(info["creep"]))))
-            peak = peak_adhesion(v, info["contact_force_n"], info["travel_m"])
-            used.append(float(np.sum(info["adhesion_force_n"])))
-            avail.append(float(np.sum(peak)))
-        if k % record_every == 0 or terminated or truncated:
-            series["t_s"].append(info["time_s"])
-            series["speed_mps"].append(v)
-            series["wheel_speed_rad_s"].append(info["wheel_speed_rad_s"].tolist())
-        if terminated or truncated:
+        ended = bool(terminated or truncated)
+        meter.step(one, {k: np.asarray(info[k])[None] for k in _METER_KEYS}, np.array([ended]))
+        if ended:
             break
-    summary = u.braking_summary()
-    limit = adhesion_limit(scenario).braking_distance_m
-    dist = summary["braking_distance_m"]
-    return EpisodeResult(
-        agent=getattr(agent, "name", type(agent).__name__), scenario=summary["scenario"], seed=seed,
-        stopped=summary["stopped"], braking_distance_m=dist, braking_time_s=summary["braking_time_s"],
-        locked_duration_s=summary["locked_duration_s"], max_creep=max_creep if measure else math.nan,
-        adhesion_utilisation=float(np.sum(used) / np.sum(avail)) if avail else math.nan,
-        daf_leading=summary["daf"][0], daf_trailing=summary["daf"][3], limit_distance_m=limit,
-        over_limit_pct=(100.0 * (dist / limit - 1.0)) if dist else None, episode_return=ret,
-        lock_time_s=summary["lock_time_s"], series=series)
+    return meter.result(0, getattr(agent, "name", type(agent).__name__), seed, u.braking_summary(), ret)
+
+
+def env_config_for(env_id: str, env_kwargs: dict[str, Any] | None = None):
+    """The :class:`~brake_env.env_config.EnvConfig` that ``gymnasium.make(env_id, **env_kwargs)`` builds (an HSBrake id:
+    its registered keywords, then ``env_kwargs``)."""
+    from brake_env.env_config import EnvConfig
+
+    spec = gym.spec(env_id)
+    if spec.entry_point != "brake_env.env:HSBrakeEnv":
+        raise ValueError(f"env_id = {env_id!r}: not an HSBrake id (its entry point is {spec.entry_point!r})")
+    if spec.max_episode_steps is not None:
+        raise ValueError(f"env_id = {env_id!r} registers max_episode_steps: the batched evaluation does not add a "
+                         "TimeLimit")
+    return EnvConfig().replace(**{**spec.kwargs, **(env_kwargs or {})})
+
+
+def run_episodes(episodes: list[tuple[Any, Any, int]], record_every: int = 5, measure: bool = True,
+                 num_threads: int | None = None, on_result=None) -> list[EpisodeResult]:
+    """Every episode of ``episodes`` ((agent, EnvConfig, seed) each) stepped in one batch: the episodes whose configs
+    one vector env can hold (:func:`brake_env.vector_env.batch_groups`) share one
+    :class:`~brake_env.vector_env.HSBrakeVectorEnv` (autoreset disabled), and each agent predicts once per control
+    step for all its episodes of that batch (its rows; an agent's rows keep their order). An ended episode leaves
+    the batch. The results are those of :func:`run_episode` on each episode alone, bit for bit (tested), given
+    agents whose rows do not depend on each other (SB3's ``predict`` with a torch policy does not guarantee it;
+    the shipped agents do, :mod:`agents.rl.policy_net`). ``on_result(i, result)`` is called as episode i ends."""
+    from brake_env.env import unbatch_infos
+    from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
+
+    results: list[EpisodeResult | None] = [None] * len(episodes)
+    configs = [config for _, config, _ in episodes]
+    for group in batch_groups(configs):
+        venv = HSBrakeVectorEnv(configs=[configs[i] for i in group], autoreset_mode="disabled", prewarm=False,
+                                num_threads=num_threads)
+        try:
+            _run_group(venv, [episodes[i] for i in group], group, results, record_every, measure, on_result,
+                       unbatch_infos)
+        finally:
+            venv.close()
+    return results
+
+
+def _run_group(venv, episodes, index, results, record_every, measure, on_result, unbatch_infos) -> None:
+    n = venv.num_envs
+    obs, infos = venv.reset(seed=[seed for _, _, seed in episodes])
+    reset_infos = unbatch_infos(infos, n)
+    owners: dict[int, list[int]] = {}
+    agents: dict[int, Any] = {}
+    for row, (agent, _, _) in enumerate(episodes):
+        owners.setdefault(id(agent), []).append(row)
+        agents[id(agent)] = agent
+    plan = []
+    for key, rows in owners.items():
+        agent = agents[key]
+        agent.bind(venv.envs[rows[0]])
+        agent.on_reset_batch([venv.envs[r] for r in rows], [reset_infos[r] for r in rows])
+        plan.append([agent, np.array(rows), None, np.ones(len(rows), dtype=np.bool_)])
+    meter = EpisodeMeter([env.simulator for env in venv.envs], record_every, measure)
+    returns = np.zeros(n)
+    live = np.ones(n, dtype=np.bool_)
+    actions = np.zeros((n, 4), dtype=np.float32)
+    while live.any():
+        for entry in plan:
+            agent, rows, state, starts = entry
+            if live[rows].any():
+                out, entry[2] = agent.predict(obs[rows], state, starts, True)
+                actions[rows] = out
+                entry[3] = np.zeros(len(rows), dtype=np.bool_)
+        stepped = np.flatnonzero(live)
+        obs, rewards, terminated, truncated, infos = venv.step(actions)
+        returns[stepped] += rewards[stepped]
+        ended = (terminated | truncated)[stepped]
+        meter.step(stepped, {k: infos[k][stepped] for k in _METER_KEYS}, ended)
+        for row in stepped[ended]:
+            live[row] = False
+            agent, _, seed = episodes[row]
+            res = meter.result(row, getattr(agent, "name", type(agent).__name__), seed,
+                               venv.envs[row].braking_summary(), returns[row])
+            results[index[row]] = res
+            if on_result is not None:
+                on_result(index[row], res)
 
 
 def evaluate_case(agent_name: str, env_id: str, env_kwargs: dict[str, Any], seed: int,
@@ -114,6 +231,24 @@ def evaluate_case(agent_name: str, env_id: str, env_kwargs: dict[str, Any], seed
         return run_episode(env, make_agent(agent_name, trust=trust), seed, record_every)
     finally:
         env.close()
+
+
+def evaluate_cases_batched(cases: list[dict[str, Any]], trust: bool = False, record_every: int = 5,
+                           num_threads: int | None = None, on_result=None) -> list[EpisodeResult]:
+    """:func:`evaluate_case` for every case (``agent_name``, ``env_id``, ``env_kwargs``, ``seed``), all in one batch
+    (:func:`run_episodes`; one agent object per name): the same results, in the order of ``cases``."""
+    import brake_env  # noqa: F401
+
+    from ..registry import make_agent
+
+    agents: dict[str, Any] = {}
+    episodes = []
+    for case in cases:
+        name = case["agent_name"]
+        if name not in agents:
+            agents[name] = make_agent(name, trust=trust or case.get("trust", False))
+        episodes.append((agents[name], env_config_for(case["env_id"], case["env_kwargs"]), case["seed"]))
+    return run_episodes(episodes, record_every, True, num_threads, on_result)
 
 
 TABLE_COLUMNS = (

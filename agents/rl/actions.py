@@ -87,7 +87,7 @@ class LoopAgent(Agent):
         self.policy.bind(env)
         return self
 
-    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
+    def on_reset(self, env: Any, info: dict[str, Any], index: int = 0) -> None:
         """Nothing to prepare: the loop's state lives in ``state`` and restarts at ``episode_start``."""
 
     @abstractmethod
@@ -179,8 +179,11 @@ class HeldAgent(Agent):
         self.policy.bind(env)
         return self
 
-    def on_reset(self, env: Any, info: dict[str, Any]) -> None:
-        self.policy.on_reset(env, info)
+    def on_reset(self, env: Any, info: dict[str, Any], index: int = 0) -> None:
+        self.policy.on_reset(env, info, index)
+
+    def on_reset_batch(self, envs: Any, infos: list[dict[str, Any]]) -> None:
+        self.policy.on_reset_batch(envs, infos)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         batch, single = bound_batch(self, observation, np.float32)

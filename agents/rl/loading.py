@@ -23,6 +23,7 @@ from ..base import Agent
 from .actions import CreepTargetAgent, HeldAgent, share_action
 from .features import FeatureFilter, check_floor, check_saturation, policy_features, with_creep_estimate
 from .checkpoints import read_model_settings
+from .policy_net import rowwise_policy
 from .normalization import CorruptFileError, UnsafeFileError, load_normalization, normalization_beside
 from .sb3_vec_env import filtered_structure
 
@@ -185,7 +186,7 @@ class RLAgent(Agent):
         self.action = hyper.get("action", "torque")
         self.shared_action = bool(hyper.get("shared_action", False))
         self.model = load_model(self.algo, model_path, hyper, cfg.get("env", "HSBrake-v0"), trust=trust)
-        self._lean = _lean_policy(self.model)
+        self._rowwise = rowwise_policy(self.model)     # batch-invariant deterministic actions (policy_net)
         self.obs_mean = None
         if norm_path is not None:
             stats = load_normalization(norm_path, trust=trust)
@@ -254,8 +255,8 @@ class RLAgent(Agent):
         single = np.ndim(observation) == 1
         obs, state = self.transform(observation, state, episode_start)
         rows = obs.reshape(-1, obs.shape[-1])
-        if deterministic and self._lean is not None:
-            action = self._lean(rows)
+        if deterministic and self._rowwise is not None:
+            action = self._rowwise(rows)
         else:
             action, _ = self.model.predict(rows, None, None, deterministic)
         if self.shared_action:                           # one value for the four wheels
@@ -263,28 +264,3 @@ class RLAgent(Agent):
         if single:
             action = action[0]
         return action, state
-
-
-def _lean_policy(model):
-    """For a plain SB3 ``ActorCriticPolicy`` (PPO's ``MlpPolicy``, unsquashed): a function giving the deterministic action of a batch of rows, bit for bit SB3's
-    ``predict(deterministic=True)`` (the same modules on the same float32 input, then the clip to the action
-    space), without its per-call costs (``set_training_mode`` walking the modules, the checks, building the
-    action distribution), which made up two thirds of an evaluation step's policy time. Any other policy
-    (SAC's actor, squashed outputs): None, and SB3's own predict is used."""
-    import torch
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
-    policy = model.policy
-    if type(policy) is not ActorCriticPolicy or policy.squash_output:
-        return None
-    policy.set_training_mode(False)
-    low, high = model.action_space.low, model.action_space.high
-    shape = model.action_space.shape
-
-    def act(rows: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            features = policy.extract_features(torch.as_tensor(rows), policy.pi_features_extractor)
-            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
-        return np.clip(mean.numpy().reshape((-1, *shape)), low, high)
-
-    return act
