@@ -151,7 +151,7 @@ def test_a_nan_action_is_refused_for_its_env_before_any_env_moves():
         with pytest.raises(ValueError, match="num_envs"):
             HSBrakeVectorEnv(num_envs=bad)
     with pytest.raises(ValueError, match="autoreset_mode"):
-        HSBrakeVectorEnv(num_envs=1, autoreset_mode="disabled")
+        HSBrakeVectorEnv(num_envs=1, autoreset_mode="sometimes")
 
 
 def test_stack_infos_matches_gymnasiums_add_info():
