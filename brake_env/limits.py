@@ -145,8 +145,35 @@ def adhesion_limit(scenario: Scenario, stop_speed_mps: float = 0.01) -> Adhesion
 _SMOOTH = Irregularity.smooth()
 
 
+# the version of the integration below: a change to it is a new number, so that no cached limit outlives it
+LIMIT_ALGORITHM = 1
+
+
+def _limit_from_json(entry: dict) -> AdhesionLimit:
+    arrays = {k: np.asarray(entry[k], dtype=np.float64) for k in ("speed_mps", "deceleration_mps2", "wheel_loads_n")}
+    dist, time = float(entry["braking_distance_m"]), float(entry["braking_time_s"])
+    if not (math.isfinite(dist) and dist > 0 and math.isfinite(time) and time > 0):
+        raise ValueError(f"braking distance {dist!r} / time {time!r} are not positive numbers")
+    return AdhesionLimit(braking_distance_m=dist, braking_time_s=time, **arrays)
+
+
+def _limit_to_json(limit: AdhesionLimit) -> dict:
+    return {"braking_distance_m": limit.braking_distance_m, "braking_time_s": limit.braking_time_s,
+            "speed_mps": limit.speed_mps.tolist(), "deceleration_mps2": limit.deceleration_mps2.tolist(),
+            "wheel_loads_n": limit.wheel_loads_n.tolist()}
+
+
 @lru_cache(maxsize=256)
 def _adhesion_limit_cached(scenario: Scenario, stop_speed_mps: float) -> AdhesionLimit:
+    """In memory, then on disk (:mod:`brake_env.disk_cache`: the integration takes seconds on a change of rail)."""
+    from .disk_cache import cached_json, scenario_key
+
+    key = f"{scenario_key(scenario)}-{stop_speed_mps!r}-v{LIMIT_ALGORITHM}"
+    return cached_json("adhesion_limit", key, lambda: _limit_to_json(_integrate_limit(scenario, stop_speed_mps)),
+                       _limit_from_json)
+
+
+def _integrate_limit(scenario: Scenario, stop_speed_mps: float) -> AdhesionLimit:
     tr = scenario.train
     starts, table = scenario.rail.arrays()
     cg0 = creep_coefficient(tr.static_wheel_load, scenario.contact, tr.Rw)

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from brake_env.batch_simulator import BatchSimulator
+from brake_env.disk_cache import scenario_key
 from brake_env.layout import S_S
 
 from ..base import Controller, ScenarioValues
@@ -35,20 +33,6 @@ class ConstantTorque(Controller):
 
 
 # ---------------------------------------------------------------- the paper's optimal torque
-
-def _cache_dir() -> Path:
-    return Path(os.environ.get("HSBRAKE_CACHE", Path.home() / ".cache" / "hsbrake"))
-
-
-def scenario_key(scenario) -> str:
-    """A stable hash of everything that defines a braking scenario."""
-    from brake_env.simulator import scenario_summary
-
-    h = hashlib.sha256(json.dumps(scenario_summary(scenario), sort_keys=True, default=str).encode())
-    h.update(scenario.irregularity.profile_m.tobytes())
-    h.update(repr(scenario.rail.stretches).encode())
-    return h.hexdigest()[:24]
-
 
 def lock_flags(scenario, torques_nm, chunk_s: float = 0.05) -> np.ndarray:
     """For each constant torque (all wheels, N m): does any wheel lock at any time of the stop?
@@ -155,35 +139,24 @@ def optimal_constant_torques(scenarios, tolerance_nm: float = 10.0, high_nm: flo
     return [found[key] for key in keys]
 
 
-def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float:
-    """``compute()``, kept on disk as one file per key, ``$HSBRAKE_CACHE/NAME/KEY.json`` (NAME: ``filename``
-    without its suffix), written atomically: concurrent searches of different keys lose nothing, and a reader never
-    sees half an entry. An entry that is not a finite number is recomputed with a warning naming it, and
-    rewritten; a cache that cannot be written is warned about and the search's result used as it is. With
-    ``compute`` None, only a look-up: None when there is no valid entry."""
+def _finite_value(entry) -> float:
     import math
-    import warnings
 
-    from brake_env.atomic_io import OutputError, atomic_write_json
+    value = entry["value"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"value {value!r} is not a finite number")
+    return float(value)
 
-    path = _cache_dir() / Path(filename).stem / f"{key}.json"
-    if use_cache and path.exists():
-        try:
-            value = json.loads(path.read_text())["value"]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"value {value!r} is not a finite number")
-            return float(value)
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            warnings.warn(f"{path}: corrupt cache entry ({err}); searching again and rewriting it", stacklevel=2)
-    if compute is None:
-        return None
-    value = float(compute())
-    if use_cache:
-        try:
-            atomic_write_json(path, {"value": value})
-        except OutputError as err:
-            warnings.warn(f"{err}; the result is not cached", stacklevel=2)
-    return value
+
+def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float | None:
+    """``compute()`` (a float), kept on disk as ``$HSBRAKE_CACHE/NAME/KEY.json`` (NAME: ``filename`` without its
+    suffix; :func:`brake_env.disk_cache.cached_json`): an entry that is not a finite number is recomputed with a
+    warning naming it, and rewritten; a cache that cannot be written is warned about and the search's result used as
+    it is. With ``compute`` None, only a look-up: None when there is no valid entry."""
+    from brake_env.disk_cache import cached_json
+
+    wrapped = None if compute is None else (lambda: {"value": float(compute())})
+    return cached_json(Path(filename).stem, key, wrapped, _finite_value, use_cache)
 
 
 class OptimalConstantTorque(Controller):
