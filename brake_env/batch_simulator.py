@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import BANDW, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
+from .layout import BANDW, HALF, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
 from .options import build_scenario
 from .params import Scenario
 from .simulator import Simulator, validate_torques
@@ -42,7 +42,7 @@ _PER_TRAIN = {
     "zt": lambda n: (N_TRAIN_VERTICAL,), "zdt": lambda n: (N_TRAIN_VERTICAL,), "zddt": lambda n: (N_TRAIN_VERTICAL,),
     "work_t": lambda n: (N_TRAIN_VERTICAL,), "rhs_t": lambda n: (N_TRAIN_VERTICAL,),
     "u": lambda n: (n,), "ud": lambda n: (n,), "udd": lambda n: (n,), "ustar": lambda n: (n,),
-    "work_u": lambda n: (2, n), "cband": lambda n: (n, BANDW), "kband": lambda n: (n, BANDW),
+    "work_u": lambda n: (2, n + 2 * HALF), "cband": lambda n: (BANDW, n), "kband": lambda n: (n, BANDW),
     "lu": lambda n: (n, BANDW), "gcols": lambda n: (4, n), "gmat": lambda n: (4, 4), "lw": lambda n: (N_LW, 4),
 }
 
@@ -179,7 +179,7 @@ class BatchSimulator:
         kernels.braking_advance_batch(
             order, int(n_steps), self._status, self._steps, st["sc"], st["wh"], st["zt"], st["zdt"], st["zddt"],
             st["u"], st["ud"], st["udd"], model.mt_mat, model.ct_mat, model.kt_inv,
-            mb["m"], mb["c0"], mb["c1"], mb["k0"], mb["k1"], mb["k2"], mb["k3"], st["cband"], st["kband"], st["lu"],
+            mb["m_t"], mb["c0"], mb["c1"], mb["k0"], mb["k1"], mb["k2"], mb["k3"], st["cband"], st["kband"], st["lu"],
             model.wheel_dofs, st["gcols"], st["gmat"], st["par"], self._rail_starts, self._rail_table,
             self._profile, self._profile_len, self._spacing, model.r_wheel,
             st["work_t"], st["rhs_t"], st["ustar"], st["work_u"], st["lw"])

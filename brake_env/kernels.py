@@ -51,8 +51,10 @@ def band_lu(band):
     """In-place LU factorisation without pivoting (Doolittle) of a banded matrix.
 
     The Newmark effective matrices are dominated by M / (beta dt^2) and strongly diagonally
-    dominant, so pivoting is not needed. The diagonal of U is stored as its reciprocal (the
-    solves multiply). Returns False on a zero or non-finite pivot.
+    dominant, so pivoting is not needed. Row k of U is stored divided by its diagonal, and the diagonal
+    as its reciprocal: the back substitution is then ``x_k = y_k / U_kk - sum_j (U_kj / U_kk) x_j``, one
+    multiplication and one subtraction on the critical path per row (:func:`band_solve`). Returns False on
+    a zero or non-finite pivot.
     """
     n = band.shape[0]
     for k in range(n):
@@ -66,12 +68,17 @@ def band_lu(band):
             for j in range(k + 1, min(k + HALF + 1, n)):
                 band[i, HALF + j - i] -= lik * band[k, HALF + j - k]
         band[k, HALF] = inv
+        for j in range(k + 1, min(k + HALF + 1, n)):     # row k is no longer needed unscaled
+            band[k, HALF + j - k] *= inv
     return True
 
 
 @njit(cache=True)
 def band_solve(lu, b):
-    """Solve (LU) x = b in place (b becomes x), LU from :func:`band_lu` (half bandwidth 3)."""
+    """Solve (LU) x = b in place (b becomes x), LU from :func:`band_lu` (half bandwidth 3).
+
+    Both substitutions are recurrences, so their cost is the latency of the chain through the newest unknown:
+    each row subtracts the older terms first and the newest last (one multiply and one subtract on the chain)."""
     n = b.shape[0]
     # forward substitution, unit lower triangle
     for i in range(min(n, HALF)):
@@ -80,15 +87,15 @@ def band_solve(lu, b):
             acc -= lu[i, HALF + j - i] * b[j]
         b[i] = acc
     for i in range(HALF, n):
-        b[i] -= lu[i, 0] * b[i - 3] + lu[i, 1] * b[i - 2] + lu[i, 2] * b[i - 1]
-    # back substitution
+        b[i] = ((b[i] - lu[i, 0] * b[i - 3]) - lu[i, 1] * b[i - 2]) - lu[i, 2] * b[i - 1]
+    # back substitution with the scaled rows of U
     for i in range(n - 1, max(n - HALF, 0) - 1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
+        acc = b[i] * lu[i, HALF]
+        for j in range(n - 1, i, -1):
             acc -= lu[i, HALF + j - i] * b[j]
-        b[i] = acc * lu[i, HALF]
+        b[i] = acc
     for i in range(n - HALF - 1, -1, -1):
-        b[i] = (b[i] - lu[i, 4] * b[i + 1] - lu[i, 5] * b[i + 2] - lu[i, 6] * b[i + 3]) * lu[i, HALF]
+        b[i] = ((b[i] * lu[i, HALF] - lu[i, 6] * b[i + 3]) - lu[i, 5] * b[i + 2]) - lu[i, 4] * b[i + 1]
 
 
 # ---------------------------------------------------------------- small dense solve
@@ -218,32 +225,36 @@ def newmark_constants(dt, gamma, beta):
 
 
 @njit(cache=True)
-def newmark_history_band(mband, cband, u, ud, udd, work, rhs, a0, a1, a2, a3, a4, a5):
-    """rhs = M (a0 u + a2 ud + a3 udd) + C (a1 u + a4 ud + a5 udd) for banded M, C.
+def newmark_history_band(mband_t, cband_t, u, ud, udd, work, rhs, a0, a1, a2, a3, a4, a5):
+    """rhs = M (a0 u + a2 ud + a3 udd) + C (a1 u + a4 ud + a5 udd) for banded M, C given diagonal-major
+    (``band_t[k, i] = A[i, i + k - HALF]``, shape (BANDW, n): each diagonal contiguous).
 
-    ``work`` is (2, n): the two combinations. One pass over the rows, interior rows unrolled
-    over the 7 diagonals.
+    ``work`` is (2, n + 2 HALF): the two combinations, padded with HALF zeros at each end. Each row sums its 14
+    products in the order M's diagonals then C's; every operand is contiguous over the rows, so the compiler
+    vectorises the loop over rows. The HALF rows at each end are then summed again term by term (M and C
+    interleaved, the order of the row-major loop they replace).
     """
     n = u.shape[0]
     p = work[0]
     q = work[1]
     for i in range(n):
-        p[i] = a0 * u[i] + a2 * ud[i] + a3 * udd[i]
-        q[i] = a1 * u[i] + a4 * ud[i] + a5 * udd[i]
+        p[i + HALF] = a0 * u[i] + a2 * ud[i] + a3 * udd[i]
+        q[i + HALF] = a1 * u[i] + a4 * ud[i] + a5 * udd[i]
+    m0, m1, m2, m3, m4, m5, m6 = mband_t[0], mband_t[1], mband_t[2], mband_t[3], mband_t[4], mband_t[5], mband_t[6]
+    c0, c1, c2, c3, c4, c5, c6 = cband_t[0], cband_t[1], cband_t[2], cband_t[3], cband_t[4], cband_t[5], cband_t[6]
+    for i in range(n):
+        rhs[i] = (m0[i] * p[i] + m1[i] * p[i + 1] + m2[i] * p[i + 2] + m3[i] * p[i + 3] + m4[i] * p[i + 4]
+                  + m5[i] * p[i + 5] + m6[i] * p[i + 6]
+                  + c0[i] * q[i] + c1[i] * q[i + 1] + c2[i] * q[i + 2] + c3[i] * q[i + 3] + c4[i] * q[i + 4]
+                  + c5[i] * q[i + 5] + c6[i] * q[i + 6])
     for i in range(n):
         if HALF <= i < n - HALF:
-            rhs[i] = (mband[i, 0] * p[i - 3] + mband[i, 1] * p[i - 2] + mband[i, 2] * p[i - 1]
-                      + mband[i, 3] * p[i] + mband[i, 4] * p[i + 1] + mband[i, 5] * p[i + 2]
-                      + mband[i, 6] * p[i + 3]
-                      + cband[i, 0] * q[i - 3] + cband[i, 1] * q[i - 2] + cband[i, 2] * q[i - 1]
-                      + cband[i, 3] * q[i] + cband[i, 4] * q[i + 1] + cband[i, 5] * q[i + 2]
-                      + cband[i, 6] * q[i + 3])
-        else:
-            acc = 0.0
-            for k in range(max(0, HALF - i), min(BANDW, n - i + HALF)):
-                j = i + k - HALF
-                acc += mband[i, k] * p[j] + cband[i, k] * q[j]
-            rhs[i] = acc
+            continue
+        acc = 0.0
+        for k in range(max(0, HALF - i), min(BANDW, n - i + HALF)):
+            j = i + k - HALF + HALF
+            acc += mband_t[k, i] * p[j] + cband_t[k, i] * q[j]
+        rhs[i] = acc
 
 
 @njit(cache=True)
@@ -262,19 +273,19 @@ def newmark_oscillator(m, c, k, u0, v0, dt, n_steps, gamma, beta):
 
     Returns the history of (displacement, velocity), shape (n_steps + 1, 2).
     """
-    mb = np.zeros((1, BANDW))
-    cb = np.zeros((1, BANDW))
+    mb = np.zeros((BANDW, 1))
+    cb = np.zeros((BANDW, 1))
     kb = np.zeros((1, BANDW))
-    mb[0, HALF] = m
-    cb[0, HALF] = c
+    mb[HALF, 0] = m
+    cb[HALF, 0] = c
     kb[0, HALF] = k
     a0, a1, a2, a3, a4, a5 = newmark_constants(dt, gamma, beta)
-    lu = kb + a0 * mb + a1 * cb
+    lu = kb + a0 * mb.T + a1 * cb.T
     band_lu(lu)
     u = np.array([u0])
     ud = np.array([v0])
     udd = np.array([-(c * v0 + k * u0) / m])
-    work = np.zeros((2, 1))
+    work = np.zeros((2, 1 + 2 * HALF))
     rhs = np.zeros(1)
     out = np.zeros((n_steps + 1, 2))
     out[0, 0] = u0
@@ -292,26 +303,28 @@ def newmark_oscillator(m, c, k, u0, v0, dt, n_steps, gamma, beta):
 
 
 @njit(cache=True)
-def combine_track_matrices(c0, c1, k0, k1, k2, k3, v, a, cband, kband):
-    """C(v) = C0 + v C1; K(v, a) = K0 + v K1 + v^2 K2 + a K3 (docs/physics.md section 5, element matrices)."""
+def combine_track_matrices(c0, c1, k0, k1, k2, k3, v, a, cband_t, kband):
+    """C(v) = C0 + v C1 (diagonal-major, ``cband_t[j, i]``); K(v, a) = K0 + v K1 + v^2 K2 + a K3 (row-major)
+    (docs/physics.md section 5, element matrices)."""
     n = c0.shape[0]
     for i in range(n):
         for j in range(BANDW):
-            cband[i, j] = c0[i, j] + v * c1[i, j]
+            cband_t[j, i] = c0[i, j] + v * c1[i, j]
             kband[i, j] = k0[i, j] + v * k1[i, j] + v * v * k2[i, j] + a * k3[i, j]
 
 
 @njit(cache=True)
-def refactor_track(mband, c0, c1, k0, k1, k2, k3, v, a, a0, a1, cband, kband, lu, wheel_dofs, gcols, gmat):
-    """Rebuild C, K at (v, a), factorise K_eff = K + a0 M + a1 C, and the contact flexibility.
+def refactor_track(mband_t, c0, c1, k0, k1, k2, k3, v, a, a0, a1, cband_t, kband, lu, wheel_dofs, gcols, gmat):
+    """Rebuild C, K at (v, a), factorise K_eff = K + a0 M + a1 C, and the contact flexibility (M and C
+    diagonal-major, see :func:`newmark_history_band`).
 
     gcols[i] = K_eff^-1 e_(rail DOF under wheel i); gmat[i, j] = gcols[j][dof_i].
     """
-    combine_track_matrices(c0, c1, k0, k1, k2, k3, v, a, cband, kband)
-    n = mband.shape[0]
+    combine_track_matrices(c0, c1, k0, k1, k2, k3, v, a, cband_t, kband)
+    n = kband.shape[0]
     for i in range(n):
         for j in range(BANDW):
-            lu[i, j] = kband[i, j] + a0 * mband[i, j] + a1 * cband[i, j]
+            lu[i, j] = kband[i, j] + a0 * mband_t[j, i] + a1 * cband_t[j, i]
     ok = band_lu(lu)
     nw = wheel_dofs.shape[0]
     for j in range(nw):
@@ -492,7 +505,7 @@ def solve_longitudinal(sc, wh, lw, par, rail_starts, rail_table, r_wheel, v_old,
 @njit(cache=True)
 def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
                     mt_mat, ct_mat, kt_inv,
-                    mband, c0, c1, k0, k1, k2, k3, cband, kband, lu, wheel_dofs, gcols, gmat,
+                    mband_t, c0, c1, k0, k1, k2, k3, cband_t, kband, lu, wheel_dofs, gcols, gmat,
                     par, rail_starts, rail_table, profile, spacing, r_wheel,
                     work_t, rhs_t, ustar, work_u, lw):
     """Advance the coupled train-track system by up to n_steps Newmark steps (docs/physics.md sections 2-6).
@@ -539,7 +552,7 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
         _dense_matvec_add(kt_inv, rhs_t, zt_new)
         # --- track history solve: ustar = K_eff^-1 (history terms)
         if track == 1:
-            newmark_history_band(mband, cband, u, ud, udd, work_u, ustar, a0, a1, a2, a3, a4, a5)
+            newmark_history_band(mband_t, cband_t, u, ud, udd, work_u, ustar, a0, a1, a2, a3, a4, a5)
             band_solve(lu, ustar)
         # --- contact: y = yr* + yt - uw* - (G + H) Fc
         for i in range(4):
@@ -632,7 +645,7 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
             return ST_STOPPED, step + 1
         # --- the track matrices follow the speed: rebuild when it has moved past the tolerance
         if track == 1 and abs(v_new - sc[S_VREF]) > par[P_REFACTOR]:
-            refactor_track(mband, c0, c1, k0, k1, k2, k3, v_new, sc[S_A], a0, a1, cband, kband, lu,
+            refactor_track(mband_t, c0, c1, k0, k1, k2, k3, v_new, sc[S_A], a0, a1, cband_t, kband, lu,
                            wheel_dofs, gcols, gmat)
             sc[S_VREF] = v_new
     return ST_OK, n_steps
@@ -641,7 +654,7 @@ def braking_advance(n_steps, sc, wh, zt, zdt, zddt, u, ud, udd,
 @njit(cache=True, parallel=True)
 def braking_advance_batch(order, n_steps, status, steps_done, sc, wh, zt, zdt, zddt, u, ud, udd,
                           mt_mat, ct_mat, kt_inv,
-                          mband, c0, c1, k0, k1, k2, k3, cband, kband, lu, wheel_dofs, gcols, gmat,
+                          mband_t, c0, c1, k0, k1, k2, k3, cband_t, kband, lu, wheel_dofs, gcols, gmat,
                           par, rail_starts, rail_table, profile, profile_len, spacing, r_wheel,
                           work_t, rhs_t, ustar, work_u, lw):
     """:func:`braking_advance` for a batch of B trains, in parallel over the trains (numba prange).
@@ -658,7 +671,7 @@ def braking_advance_batch(order, n_steps, status, steps_done, sc, wh, zt, zdt, z
         b = order[j]
         st, k = braking_advance(
             n_steps, sc[b], wh[b], zt[b], zdt[b], zddt[b], u[b], ud[b], udd[b], mt_mat, ct_mat, kt_inv,
-            mband, c0, c1, k0, k1, k2, k3, cband[b], kband[b], lu[b], wheel_dofs, gcols[b], gmat[b],
+            mband_t, c0, c1, k0, k1, k2, k3, cband_t[b], kband[b], lu[b], wheel_dofs, gcols[b], gmat[b],
             par[b], rail_starts[b], rail_table[b], profile[b, :profile_len[b]], spacing[b], r_wheel,
             work_t[b], rhs_t[b], ustar[b], work_u[b], lw[b])
         status[b] = st
@@ -692,7 +705,7 @@ def _hermite_shape(xi, length, out):
 
 
 @njit(cache=True)
-def moving_load_advance(n_steps, dt, gamma, beta, v0, acc, fem, mband, c0, c1, k0, k1, k2, k3, cband, kband,
+def moving_load_advance(n_steps, dt, gamma, beta, v0, acc, fem, mband_t, c0, c1, k0, k1, k2, k3, cband_t, kband,
                         lu, load_dofs, gcols, gmat, loads, offsets, x_first_node, element_m, u, ud, udd, work,
                         rhs, refactor_tol, clock):
     """Newmark steps of the rail alone under constant point loads moving at v(t) = v0 + acc t.
@@ -712,7 +725,7 @@ def moving_load_advance(n_steps, dt, gamma, beta, v0, acc, fem, mband, c0, c1, k
             v = 0.0
         t_move = t if v > 0.0 or acc == 0.0 else -v0 / acc
         s = v0 * t_move + 0.5 * acc * t_move * t_move
-        newmark_history_band(mband, cband, u, ud, udd, work, rhs, a0, a1, a2, a3, a4, a5)
+        newmark_history_band(mband_t, cband_t, u, ud, udd, work, rhs, a0, a1, a2, a3, a4, a5)
         for j in range(loads.shape[0]):
             if fem:
                 x = s + offsets[j] - x_first_node
@@ -730,5 +743,5 @@ def moving_load_advance(n_steps, dt, gamma, beta, v0, acc, fem, mband, c0, c1, k
         clock[0] = t
         clock[1] = s
         if not fem and abs(v - clock[2]) > refactor_tol:
-            refactor_track(mband, c0, c1, k0, k1, k2, k3, v, acc, a0, a1, cband, kband, lu, load_dofs, gcols, gmat)
+            refactor_track(mband_t, c0, c1, k0, k1, k2, k3, v, acc, a0, a1, cband_t, kband, lu, load_dofs, gcols, gmat)
             clock[2] = v

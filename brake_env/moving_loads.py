@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import BANDW
+from .layout import BANDW, HALF
 from .model import BeamMesh, assemble_track_matrices, mem_mesh, uniform_mesh
 from .params import NumericsParams, TrackParams, _check_range
 from .simulator import BETA, GAMMA
@@ -155,27 +155,29 @@ def simulate_moving_loads(loads_n: Sequence[float], offsets_m: Sequence[float], 
     a0, a1, *_ = kernels.newmark_constants(dt, GAMMA, BETA)
     v_mat = v0 if track == "mem" else 0.0
     a_mat = acc if track == "mem" else 0.0
-    cband, kband, lu = (np.zeros((n, BANDW)) for _ in range(3))
+    kband, lu = (np.zeros((n, BANDW)) for _ in range(2))
+    cband = np.zeros((BANDW, n))                     # diagonal-major, as the kernels read C and M
+    m_t = np.ascontiguousarray(mats.m.T)
     gcols = np.zeros((loads.size, n))
     gmat = np.zeros((loads.size, loads.size))
     fem = track == "fem"
     zeros = np.zeros((n, BANDW))
     c1, k1, k2, k3 = (zeros, zeros, zeros, zeros) if fem else (mats.c1, mats.k1, mats.k2, mats.k3)
-    kernels.refactor_track(mats.m, mats.c0, c1, mats.k0, k1, k2, k3, v_mat, a_mat, a0, a1, cband, kband, lu,
+    kernels.refactor_track(m_t, mats.c0, c1, mats.k0, k1, k2, k3, v_mat, a_mat, a0, a1, cband, kband, lu,
                            load_dofs, gcols, gmat)
     # initial acceleration from the equations of motion
     # (at t = 0 the loads sit on nodes in both meshes)
     f0 = np.zeros(n)
     f0[load_dofs] -= loads
-    udd = _banded_mass_solve(mats.m, f0 - _band_mv(cband, ud) - _band_mv(kband, u))
+    udd = _banded_mass_solve(mats.m, f0 - _band_mv(np.ascontiguousarray(cband.T), ud) - _band_mv(kband, u))
     clock = np.array([0.0, 0.0, v_mat])
-    work, rhs = np.zeros((2, n)), np.zeros(n)
+    work, rhs = np.zeros((2, n + 2 * HALF)), np.zeros(n)
     # compile outside the timed region
-    kernels.moving_load_advance(0, dt, GAMMA, BETA, v0, acc, fem, mats.m, mats.c0, c1, mats.k0, k1, k2, k3, cband,
+    kernels.moving_load_advance(0, dt, GAMMA, BETA, v0, acc, fem, m_t, mats.c0, c1, mats.k0, k1, k2, k3, cband,
                                 kband, lu, load_dofs, gcols, gmat, loads, offsets, x_first, h, u, ud, udd, work,
                                 rhs, num.speed_refactor_tolerance_mps, clock)
     t0 = time.perf_counter()
-    kernels.moving_load_advance(n_steps, dt, GAMMA, BETA, v0, acc, fem, mats.m, mats.c0, c1, mats.k0, k1, k2, k3,
+    kernels.moving_load_advance(n_steps, dt, GAMMA, BETA, v0, acc, fem, m_t, mats.c0, c1, mats.k0, k1, k2, k3,
                                 cband, kband, lu, load_dofs, gcols, gmat, loads, offsets, x_first, h, u, ud, udd,
                                 work, rhs, num.speed_refactor_tolerance_mps, clock)
     wall = time.perf_counter() - t0

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import kernels
 from .layout import (
-    BANDW, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, TV_W0, TRAIN_VERTICAL_NAMES,
+    BANDW, HALF, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, TV_W0, TRAIN_VERTICAL_NAMES,
     P_BETA, P_C0, P_CA, P_CG0, P_CV, P_DT, P_FC_LIMIT, P_G, P_GAMMA, P_H1, P_H2, P_H3, P_JW, P_KH,
     P_LONG_IT, P_M, P_MAXIT, P_MB, P_MC, P_MW, P_Q0, P_REFACTOR, P_RW, P_TOL, P_TRACK, P_VCUT,
     P_VMAX, P_VREG, P_VSTOP, P_VTOL, P_HOLD, P_LAG, P_RATE, P_CREEP_ALLOW, P_SLIDE_MIN,
@@ -114,6 +114,7 @@ def _shared_model(key: tuple, sc: Scenario) -> _Model:
         wheel_dofs = np.zeros(4, dtype=np.int64)
     z = np.zeros((n, BANDW))
     band = {k: (getattr(tm, k) if tm is not None else z.copy()) for k in ("m", "c0", "c1", "k0", "k1", "k2", "k3")}
+    band["m_t"] = np.ascontiguousarray(band["m"].T)       # diagonal-major, as the kernels read M
     model = _Model(r_wheel, mt_mat, ct_mat, kt_mat, kt_inv, hertz_constant(sc.contact, tr.Rw),
                    creep_coefficient(tr.static_wheel_load, sc.contact, tr.Rw), mesh, tm, wheel_dofs, n, band)
     if key is not None:
@@ -250,11 +251,12 @@ class Simulator:
         """The per-train work arrays (the model's arrays are shared, see :func:`_shared_model`)."""
         n = self.wheel_dofs_n
         z = np.zeros((n, BANDW))
-        self.cband, self.kband, self.lu = z.copy(), z.copy(), z.copy()
+        self.cband = np.zeros((BANDW, n))              # diagonal-major (kernels.newmark_history_band)
+        self.kband, self.lu = z.copy(), z.copy()
         self.gcols = np.zeros((4, n))
         self.gmat = np.zeros((4, 4))
         self.u, self.ud, self.udd = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.ustar, self.work_u = np.zeros(n), np.zeros((2, n))
+        self.ustar, self.work_u = np.zeros(n), np.zeros((2, n + 2 * HALF))
         nt = N_TRAIN_VERTICAL
         self.zt, self.zdt, self.zddt = np.zeros(nt), np.zeros(nt), np.zeros(nt)
         self.work_t, self.rhs_t = np.zeros(nt), np.zeros(nt)
@@ -267,7 +269,7 @@ class Simulator:
             return
         a0, a1, *_ = kernels.newmark_constants(self.par[P_DT], GAMMA, BETA)
         b = self.band
-        ok = kernels.refactor_track(b["m"], b["c0"], b["c1"], b["k0"], b["k1"], b["k2"], b["k3"], v, a, a0, a1,
+        ok = kernels.refactor_track(b["m_t"], b["c0"], b["c1"], b["k0"], b["k1"], b["k2"], b["k3"], v, a, a0, a1,
                                     self.cband, self.kband, self.lu, self.wheel_dofs, self.gcols, self.gmat)
         if not ok:
             raise SimulationError(f"the track's effective matrix is singular at v = {v!r} m/s")
@@ -451,7 +453,7 @@ class Simulator:
         status, _ = kernels.braking_advance(
             n_steps, self.sc, self.wh, self.zt, self.zdt, self.zddt, self.u, self.ud, self.udd,
             self.mt_mat, self.ct_mat, self.kt_inv,
-            b["m"], b["c0"], b["c1"], b["k0"], b["k1"], b["k2"], b["k3"], self.cband, self.kband, self.lu,
+            b["m_t"], b["c0"], b["c1"], b["k0"], b["k1"], b["k2"], b["k3"], self.cband, self.kband, self.lu,
             self.wheel_dofs, self.gcols, self.gmat,
             self.par, self.rail_starts, self.rail_table, self.profile, self.spacing, self.r_wheel,
             self.work_t, self.rhs_t, self.ustar, self.work_u, self.lw)
