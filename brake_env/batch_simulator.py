@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import BANDW, HALF, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
+from .layout import ST_OK, ST_STOPPED, BANDW, HALF, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
 from .options import build_scenario
 from .params import Scenario
 from .simulator import Simulator, validate_torques
@@ -162,13 +162,15 @@ class BatchSimulator:
                 raise ValueError(f"mask has shape {m.shape}: must be ({self.size},)")
             active[:] = m
         sims = self.simulators
-        for i in range(self.size):
-            if active[i]:
-                if sims[i].stopped:
-                    active[i] = False
-                    continue
+        for i in np.flatnonzero(active):
+            sim = sims[i]
+            if sim.status == ST_STOPPED:
+                active[i] = False
+                continue
+            src = self._sources[i]
+            if src is None or src[0] is not sim._scenario.rail or src[1] is not sim._scenario.irregularity:
                 self._sync_scenario(i)
-                sims[i].wh[W_TCMD] = tb[i]
+        self._store["wh"][active, W_TCMD] = tb[active]
         if not active.any():
             return self.stopped
         if self.num_threads is not None:
@@ -183,14 +185,14 @@ class BatchSimulator:
             model.wheel_dofs, st["gcols"], st["gmat"], st["par"], self._rail_starts, self._rail_table,
             self._profile, self._profile_len, self._spacing, model.r_wheel,
             st["work_t"], st["rhs_t"], st["ustar"], st["work_u"], st["lw"])
-        for i in order:
+        for i in order[self._status[order] != ST_OK]:        # a stop, or a divergence to report
             sims[i]._after_kernel(int(self._status[i]), tb[i], who=f"train {i}: ")
         return self.stopped
 
     # ---------------------------------------------------------------- read-only state, (B,) or (B, 4)
     @property
     def stopped(self) -> np.ndarray:
-        return np.array([s.stopped for s in self.simulators])
+        return np.array([s.status == ST_STOPPED for s in self.simulators])
 
     @property
     def speed_mps(self) -> np.ndarray:

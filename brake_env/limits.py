@@ -17,11 +17,14 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
+from numba import njit, prange
+
 from .kernels import polach_force, stretch_index
 from .model import creep_coefficient, quasi_static_wheel_loads
 from .params import Irregularity, Scenario
 
-__all__ = ["AdhesionLimit", "adhesion_limit", "peak_adhesion_force", "peak_adhesion_forces", "PeakAdhesion"]
+__all__ = ["AdhesionLimit", "adhesion_limit", "peak_adhesion_force", "peak_adhesion_forces", "PeakAdhesion",
+           "PeakAdhesionBatch"]
 
 
 def _cg(q: float, cg0: float, q0: float) -> float:
@@ -83,21 +86,69 @@ class PeakAdhesion:
         rows = np.array([self._table[stretch_index(travel_m + r, self._starts)] for r in self._offsets])
         return peak_adhesion_forces(np.full(4, speed_mps), contact_force_n, rows, self._cg0, self._q0)
 
-    def rows(self, travel_m: np.ndarray) -> np.ndarray:
-        """The adhesion rows (k, 4, 5) under each wheel at travels (k,) (:func:`kernels.stretch_index`'s choice)."""
-        at = np.asarray(travel_m, dtype=np.float64)[:, None] + self._offsets
-        index = np.maximum(np.searchsorted(self._starts, at, side="right") - 1, 0)
-        return self._table[index]
 
-    @staticmethod
-    def many(peaks: "list[PeakAdhesion]", speed_mps: np.ndarray, contact_force_n: np.ndarray,
-             travel_m: np.ndarray) -> np.ndarray:
-        """(k, 4) N: ``peaks[i](speed_mps[i], contact_force_n[i], travel_m[i])`` for k trains of one train model
-        (the same creep coefficient and static load), in one vectorised call; the same values element by element."""
-        rows = np.concatenate([p.rows(travel_m[i:i + 1]) for i, p in enumerate(peaks)])
+
+@njit(cache=True, parallel=True)
+def _peak_rows(v, fc, rows, cg0, q0, creep, v_reg, out):
+    """out[b, i]: the peak over the creeps ``creep`` of Polach's force at speed v[b], load fc[b, i] and adhesion row
+    rows[b, i] (kA, kS, mu0, A, B): :func:`peak_adhesion_forces`'s grid, element by element (in parallel over b)."""
+    for b in prange(v.shape[0]):
+        vr = max(v[b], v_reg)
+        for i in range(4):
+            q = fc[b, i]
+            if not q > 0.0:
+                out[b, i] = 0.0
+                continue
+            k_a, k_s, mu0, a, bb = rows[b, i, 0], rows[b, i, 1], rows[b, i, 2], rows[b, i, 3], rows[b, i, 4]
+            cg = cg0 * (q / q0) ** (2.0 / 3.0)
+            best = -np.inf
+            for c in range(creep.shape[0]):
+                w = creep[c] * vr
+                mu = mu0 * ((1.0 - a) * math.exp(-bb * w) + a)
+                eps = cg * creep[c] / (q * mu)
+                f = 2.0 * q * mu / math.pi * (k_a * eps / (1.0 + (k_a * eps) ** 2) + math.atan(k_s * eps))
+                if f > best:
+                    best = f
+            out[b, i] = best
+
+
+class PeakAdhesionBatch:
+    """:class:`PeakAdhesion` for the trains of many scenarios of one train model at once (an evaluation's
+    batch): ``batch(index, speed_mps, contact_force_n, travel_m)`` -> (k, 4) N for the trains ``index`` (k,),
+    every train's rail stretches padded into one table, the peak searched on :func:`peak_adhesion_forces`'s grid
+    of creeps by a compiled loop (the same for one train and for many: row by row)."""
+
+    N_CREEP = 160
+
+    def __init__(self, scenarios: list[Scenario]) -> None:
+        peaks = [PeakAdhesion(sc) for sc in scenarios]
         first = peaks[0]
-        speeds = np.repeat(np.asarray(speed_mps, dtype=np.float64)[:, None], 4, axis=1)
-        return peak_adhesion_forces(speeds, contact_force_n, rows, first._cg0, first._q0)
+        for p in peaks:
+            if p._cg0 != first._cg0 or p._q0 != first._q0 or not np.array_equal(p._offsets, first._offsets):
+                raise ValueError("a PeakAdhesionBatch needs scenarios of one train model (creep coefficient, load, "
+                                 "wheel offsets)")
+        width = max(p._starts.shape[0] for p in peaks)
+        self.starts = np.full((len(peaks), width), np.inf)
+        self.tables = np.zeros((len(peaks), width, 5))
+        for b, p in enumerate(peaks):
+            m = p._starts.shape[0]
+            self.starts[b, :m] = p._starts
+            self.tables[b, :m] = p._table
+            self.tables[b, m:] = p._table[-1]
+        self.offsets, self.cg0, self.q0 = first._offsets, first._cg0, first._q0
+        self.creep = np.logspace(-5, 0, self.N_CREEP)
+
+    def __call__(self, index: np.ndarray, speed_mps: np.ndarray, contact_force_n: np.ndarray,
+                 travel_m: np.ndarray) -> np.ndarray:
+        index = np.asarray(index)
+        at = np.asarray(travel_m, dtype=np.float64)[:, None] + self.offsets          # (k, 4) positions
+        # kernels.stretch_index: the last stretch whose start is at or before the position (starts[0] = -inf)
+        stretch = (at[:, :, None] >= self.starts[index][:, None, :]).sum(axis=2) - 1
+        rows = self.tables[index[:, None], stretch]
+        out = np.empty((index.shape[0], 4))
+        _peak_rows(np.ascontiguousarray(speed_mps, dtype=np.float64), np.ascontiguousarray(contact_force_n),
+                   rows, self.cg0, self.q0, self.creep, 0.1, out)
+        return out
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from brake_env.limits import PeakAdhesion, adhesion_limit
+from brake_env.limits import PeakAdhesionBatch, adhesion_limit
 
 __all__ = ["EpisodeResult", "EpisodeMeter", "run_episode", "run_episodes", "env_config_for", "evaluate_case",
            "evaluate_cases_batched", "summarise", "format_table", "comparison_table", "TABLE_COLUMNS"]
@@ -59,7 +59,7 @@ class EpisodeMeter:
 
     def __init__(self, sims: list[Any], record_every: int = 5, measure: bool = True) -> None:
         self.sims = sims
-        self.peaks = [PeakAdhesion(sim.scenario) for sim in sims]
+        self.peaks = PeakAdhesionBatch([sim.scenario for sim in sims])
         self.cutoff = np.array([sim.scenario.numerics.lock_cutoff_speed_mps for sim in sims])
         self.record_every, self.measure = record_every, measure
         k = len(sims)
@@ -80,8 +80,7 @@ class EpisodeMeter:
             if hot.size:
                 at = rows[hot]
                 self.max_creep[at] = np.maximum(self.max_creep[at], np.abs(info["creep"][hot]).max(axis=1))
-                peak = PeakAdhesion.many([self.peaks[r] for r in at], v[hot], info["contact_force_n"][hot],
-                                         info["travel_m"][hot])
+                peak = self.peaks(at, v[hot], info["contact_force_n"][hot], info["travel_m"][hot])
                 used = info["adhesion_force_n"][hot].sum(axis=1)
                 avail = peak.sum(axis=1)
                 for j, r in enumerate(at):
