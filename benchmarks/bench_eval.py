@@ -1,12 +1,12 @@
-"""Evaluation speed: the protocol's validation of a trained PPO model (what a training run pays every
-``eval_freq`` steps), with the lean deterministic predict and with SB3's own predict.
+"""Evaluation speed: the protocol's validation of a trained model (what a training run pays every ``eval_freq``
+steps), one episode at a time through ``gymnasium.make`` and all six episodes in one batch.
 
-    python benchmarks/bench_eval.py [MODEL]
+    python benchmarks/bench_eval.py [AGENT]
 
-MODEL defaults to the shipped ``ppo`` (the seed and checkpoint agents/policies/manifest.yml names). It prints, per
+AGENT defaults to the shipped ``ppo`` (the seed and checkpoint agents/policies/manifest.yml names). It prints, per
 path, the wall time of the six validation episodes (best of 2, after one warm-up run that fills the
-adhesion-limit cache and compiles numba), the env steps they took and the microseconds per step. Both
-paths give the same scores, which it checks. Torch runs on one thread, as in training.
+adhesion-limit cache and compiles numba), the env steps they took and the microseconds per env step, each beside
+the physics floor on this machine's cores. Both paths give the same scores, which it checks.
 """
 
 from __future__ import annotations
@@ -17,55 +17,53 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 
 import brake_env  # noqa: E402,F401
+from agents.protocol.evaluation import run_episode  # noqa: E402
 from agents.protocol.suites import VALIDATION  # noqa: E402
-from agents.protocol.validation import evaluate_cases  # noqa: E402
+from agents.protocol.validation import ENV_ID, evaluate_cases  # noqa: E402
 from agents.registry import make_agent  # noqa: E402
+from brake_env.batch_simulator import max_threads  # noqa: E402
 from floor import floor_line, mem_step_us  # noqa: E402
 
 
-def inner(agent):
-    return agent.policy if hasattr(agent, "policy") else agent
+def one_at_a_time(agent) -> tuple[list[float | None], int]:
+    """The validation scores episode by episode (the path before the batching) and the env steps taken."""
+    scores, steps = [], 0
+    for case in VALIDATION:
+        env = gym.make(ENV_ID, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
+        r = run_episode(env, agent, case["seed"], record_every=10**9, measure=False)
+        steps += env.unwrapped._steps
+        scores.append(None if any(t is not None for t in r.lock_time_s) else r.over_limit_pct)
+    return scores, steps
+
+
+def batched(agent) -> list[float | None]:
+    return [v for eps in evaluate_cases(agent, VALIDATION)["over_limit_pct"] for v in eps]
 
 
 def main() -> int:
-    torch.set_num_threads(1)
     agent = make_agent(sys.argv[1] if len(sys.argv) > 1 else "ppo")
-    rl = inner(agent)
-    if rl._lean is None:
-        raise SystemExit(f"{rl.name}: not a plain PPO policy; the lean path does not apply")
-    lean = rl._lean
-    steps = {"n": 0}
-    predict = rl.predict
-
-    def counting(*args, **kwargs):
-        steps["n"] += 1
-        return predict(*args, **kwargs)
-
-    rl.predict = counting
-    scores = {}
-    evaluate_cases(agent, VALIDATION)                      # warm-up: limits cached, numba compiled
+    scores, steps = one_at_a_time(agent)                 # warm-up: limits cached, numba compiled
+    batched(agent)
     us = mem_step_us()
-    steps["n"] = 0
-    evaluate_cases(agent, VALIDATION)
-    floor_s = steps["n"] * 50 * us * 1e-6
-    print(floor_line(steps["n"], us, 1, "(the six episodes' physics, one core)"))
-    for name, path in (("lean predict", lean), ("SB3 predict", None)):
-        rl._lean = path
+    cores = max_threads()
+    print(f"{agent.name}: {len(VALIDATION)} validation episodes, {steps} env steps of 50 Newmark steps")
+    print(floor_line(steps, us, 1, "(one core)"))
+    print(floor_line(steps, us, cores, f"({cores} cores)"))
+    floors = {"one at a time": steps * 50 * us * 1e-6, "batched": steps * 50 * us * 1e-6 / cores}
+    results = {}
+    for name, run in (("one at a time", lambda: one_at_a_time(agent)[0]), ("batched", lambda: batched(agent))):
         best = np.inf
         for _ in range(2):
-            steps["n"] = 0
             t = time.perf_counter()
-            res = evaluate_cases(agent, VALIDATION)
+            results[name] = run()
             best = min(best, time.perf_counter() - t)
-        scores[name] = res["over_limit_pct"]
-        print(f"{name:14s} validation {best:6.2f} s   {steps['n']} env steps   {1e6 * best / steps['n']:6.1f} us per step"
-              f"   ({best / floor_s:.1f}x the floor)")
-    rl._lean = lean
-    if scores["lean predict"] != scores["SB3 predict"]:
+        print(f"{name:14s} validation {best:6.2f} s   {1e6 * best / steps:6.1f} us per env step   "
+              f"({best / floors[name]:.1f}x its floor)")
+    if results["one at a time"] != results["batched"] or results["batched"] != scores:
         raise SystemExit("the two paths scored the validation differently")
     print("scores identical on both paths")
     return 0

@@ -38,20 +38,17 @@ def _label(case: dict[str, Any]) -> str:
 
 
 def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> dict[str, Any]:
-    """Run ``agent`` on each case (its own episode, random track profile, seeded); per scenario label
-    the list of distances over the adhesion limit (%)."""
-    import gymnasium as gym
+    """Run ``agent`` on each case (its own episode, random track profile, seeded), every case in one batch
+    (:func:`agents.protocol.evaluation.run_episodes`: the scores of one episode at a time, bit for bit); per
+    scenario label the list of distances over the adhesion limit (%)."""
+    from .evaluation import env_config_for, run_episodes
 
-    from .evaluation import run_episode
-
+    episodes = [(agent, env_config_for(env_id, {"initial_speed_mps": case["initial_speed_mps"], "rail": case["rail"],
+                                                "irregularity": "random"}), case["seed"]) for case in cases]
+    results = run_episodes(episodes, record_every=10**9, measure=False)
     by_label: dict[str, list] = {}
     slid: dict[str, list] = {}
-    for case in cases:
-        env = gym.make(env_id, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
-        try:
-            r = run_episode(env, agent, case["seed"], record_every=10**9, measure=False)
-        finally:
-            env.close()
+    for case, r in zip(cases, results):
         sliding = any(t is not None for t in r.lock_time_s)
         by_label.setdefault(_label(case), []).append(None if sliding else r.over_limit_pct)
         slid.setdefault(_label(case), []).append(sliding)
