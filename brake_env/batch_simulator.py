@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import ST_OK, ST_STOPPED, BANDW, HALF, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
+from .layout import ST_OK, ST_STOPPED, BANDW, HALF, LU_WIDTH, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
 from .options import build_scenario
 from .params import Scenario
 from .simulator import Simulator, validate_torques
@@ -43,7 +43,7 @@ _PER_TRAIN = {
     "work_t": lambda n: (N_TRAIN_VERTICAL,), "rhs_t": lambda n: (N_TRAIN_VERTICAL,),
     "u": lambda n: (n,), "ud": lambda n: (n,), "udd": lambda n: (n,), "ustar": lambda n: (n,),
     "work_u": lambda n: (2, n + 2 * HALF), "cband": lambda n: (BANDW, n), "kband": lambda n: (n, BANDW),
-    "lu": lambda n: (n, BANDW), "gcols": lambda n: (4, n), "gmat": lambda n: (4, 4), "lw": lambda n: (N_LW, 4),
+    "lu": lambda n: (n, LU_WIDTH), "gcols": lambda n: (4, n), "gmat": lambda n: (4, 4), "lw": lambda n: (N_LW, 4),
 }
 
 

@@ -14,7 +14,7 @@ import numba
 from numba import njit, prange
 
 from .layout import (
-    HALF, BANDW,
+    HALF, BANDW, LU_WIDTH,
     TV_UC, TV_THC, TV_UBF, TV_UBR, TV_THBF, TV_THBR, TV_W0, N_TRAIN_VERTICAL,
     S_T, S_S, S_V, S_A, S_FR, S_VREF, S_STOP_T, S_STOP_S, S_CUT_PASSED, S_STEPS,
     W_OMEGA, W_FC, W_F, W_CREEP, W_TB, W_PEAK_FC, W_LOCKED_TIME, W_LOCK_ONSET, W_SLIDE_ONSET,
@@ -52,9 +52,10 @@ def band_lu(band):
 
     The Newmark effective matrices are dominated by M / (beta dt^2) and strongly diagonally
     dominant, so pivoting is not needed. Row k of U is stored divided by its diagonal, and the diagonal
-    as its reciprocal: the back substitution is then ``x_k = y_k / U_kk - sum_j (U_kj / U_kk) x_j``, one
-    multiplication and one subtraction on the critical path per row (:func:`band_solve`). Returns False on
-    a zero or non-finite pivot.
+    as its reciprocal, so that the back substitution is ``x_k = y_k / U_kk - sum_j (U_kj / U_kk) x_j``. A
+    ``band`` of LU_WIDTH columns also receives, in columns BANDW.., the coefficients of the two-row
+    substitutions of :func:`band_solve` (each unknown in terms of those two to four rows away, which halves the
+    chain of dependent operations the solve waits on). Returns False on a zero or non-finite pivot.
     """
     n = band.shape[0]
     for k in range(n):
@@ -70,6 +71,19 @@ def band_lu(band):
         band[k, HALF] = inv
         for j in range(k + 1, min(k + HALF + 1, n)):     # row k is no longer needed unscaled
             band[k, HALF + j - k] *= inv
+    if band.shape[1] >= LU_WIDTH:
+        for i in range(4, n):
+            # y_i = (b_i - a_i b_(i-1)) + e2 y_(i-2) + e3 y_(i-3) + e4 y_(i-4), a_i = L_(i,i-1)
+            a = band[i, 2]
+            band[i, BANDW] = a * band[i - 1, 2] - band[i, 1]
+            band[i, BANDW + 1] = a * band[i - 1, 1] - band[i, 0]
+            band[i, BANDW + 2] = a * band[i - 1, 0]
+        for i in range(n - 4):
+            # x_i = (s_i - g s_(i+1)) + h2 x_(i+2) + h3 x_(i+3) + h4 x_(i+4), s = y / U_ii, g = U_(i,i+1) / U_ii
+            g = band[i, 4]
+            band[i, BANDW + 3] = g * band[i + 1, 4] - band[i, 5]
+            band[i, BANDW + 4] = g * band[i + 1, 5] - band[i, 6]
+            band[i, BANDW + 5] = g * band[i + 1, 6]
     return True
 
 
@@ -77,25 +91,46 @@ def band_lu(band):
 def band_solve(lu, b):
     """Solve (LU) x = b in place (b becomes x), LU from :func:`band_lu` (half bandwidth 3).
 
-    Both substitutions are recurrences, so their cost is the latency of the chain through the newest unknown:
-    each row subtracts the older terms first and the newest last (one multiply and one subtract on the chain)."""
+    Both substitutions are recurrences, so their cost is the latency of the chain through the newest unknown.
+    With the two-row coefficients (an LU of LU_WIDTH columns, n > 8) each unknown depends on those two to four
+    rows back, subtracted oldest first: about half the chain of the row-by-row recurrence."""
     n = b.shape[0]
+    two_row = lu.shape[1] >= LU_WIDTH and n > 8
     # forward substitution, unit lower triangle
     for i in range(min(n, HALF)):
         acc = b[i]
         for j in range(0, i):
             acc -= lu[i, HALF + j - i] * b[j]
         b[i] = acc
-    for i in range(HALF, n):
-        b[i] = ((b[i] - lu[i, 0] * b[i - 3]) - lu[i, 1] * b[i - 2]) - lu[i, 2] * b[i - 1]
+    if two_row:
+        given = b[3]                                       # b_(i-1) as given, before it became y_(i-1)
+        b[3] = ((b[3] - lu[3, 0] * b[0]) - lu[3, 1] * b[1]) - lu[3, 2] * b[2]
+        for i in range(4, n):
+            before = given
+            given = b[i]
+            b[i] = ((((given - lu[i, 2] * before) + lu[i, BANDW + 2] * b[i - 4]) + lu[i, BANDW + 1] * b[i - 3])
+                    + lu[i, BANDW] * b[i - 2])
+    else:
+        for i in range(HALF, n):
+            b[i] = ((b[i] - lu[i, 0] * b[i - 3]) - lu[i, 1] * b[i - 2]) - lu[i, 2] * b[i - 1]
     # back substitution with the scaled rows of U
     for i in range(n - 1, max(n - HALF, 0) - 1, -1):
         acc = b[i] * lu[i, HALF]
         for j in range(n - 1, i, -1):
             acc -= lu[i, HALF + j - i] * b[j]
         b[i] = acc
-    for i in range(n - HALF - 1, -1, -1):
-        b[i] = ((b[i] * lu[i, HALF] - lu[i, 6] * b[i + 3]) - lu[i, 5] * b[i + 2]) - lu[i, 4] * b[i + 1]
+    if two_row:
+        i = n - 4
+        s_next = b[i] * lu[i, HALF]                        # s_(i+1) = y_(i+1) / U, before y_(i+1) became x_(i+1)
+        b[i] = ((s_next - lu[i, 6] * b[i + 3]) - lu[i, 5] * b[i + 2]) - lu[i, 4] * b[i + 1]
+        for i in range(n - 5, -1, -1):
+            s_here = b[i] * lu[i, HALF]
+            b[i] = ((((s_here - lu[i, 4] * s_next) + lu[i, BANDW + 5] * b[i + 4]) + lu[i, BANDW + 4] * b[i + 3])
+                    + lu[i, BANDW + 3] * b[i + 2])
+            s_next = s_here
+    else:
+        for i in range(n - HALF - 1, -1, -1):
+            b[i] = ((b[i] * lu[i, HALF] - lu[i, 6] * b[i + 3]) - lu[i, 5] * b[i + 2]) - lu[i, 4] * b[i + 1]
 
 
 # ---------------------------------------------------------------- small dense solve

@@ -6,6 +6,8 @@ No bare ``z[7]`` anywhere else: kernels and the simulator import these names.
 # Banded storage of the Hermite beam matrices: band[i, HALF + j - i] = A[i, j].
 HALF = 3
 BANDW = 2 * HALF + 1
+# an LU factor's row: the band, then the coefficients of the two-row substitutions (kernels.band_lu)
+LU_WIDTH = BANDW + 6
 
 # Train vertical DOFs, eqs (1)-(10): car body, front bogie, rear bogie, wheels 1..4.
 TV_UC = 0      # car body vertical (m, up)

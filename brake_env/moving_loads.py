@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import BANDW, HALF
+from .layout import BANDW, HALF, LU_WIDTH
 from .model import BeamMesh, assemble_track_matrices, mem_mesh, uniform_mesh
 from .params import NumericsParams, TrackParams, _check_range
 from .simulator import BETA, GAMMA
@@ -155,7 +155,7 @@ def simulate_moving_loads(loads_n: Sequence[float], offsets_m: Sequence[float], 
     a0, a1, *_ = kernels.newmark_constants(dt, GAMMA, BETA)
     v_mat = v0 if track == "mem" else 0.0
     a_mat = acc if track == "mem" else 0.0
-    kband, lu = (np.zeros((n, BANDW)) for _ in range(2))
+    kband, lu = np.zeros((n, BANDW)), np.zeros((n, LU_WIDTH))
     cband = np.zeros((BANDW, n))                     # diagonal-major, as the kernels read C and M
     m_t = np.ascontiguousarray(mats.m.T)
     gcols = np.zeros((loads.size, n))

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import kernels
 from .layout import (
-    BANDW, HALF, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, TV_W0, TRAIN_VERTICAL_NAMES,
+    BANDW, HALF, LU_WIDTH, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, TV_W0, TRAIN_VERTICAL_NAMES,
     P_BETA, P_C0, P_CA, P_CG0, P_CV, P_DT, P_FC_LIMIT, P_G, P_GAMMA, P_H1, P_H2, P_H3, P_JW, P_KH,
     P_LONG_IT, P_M, P_MAXIT, P_MB, P_MC, P_MW, P_Q0, P_REFACTOR, P_RW, P_TOL, P_TRACK, P_VCUT,
     P_VMAX, P_VREG, P_VSTOP, P_VTOL, P_HOLD, P_LAG, P_RATE, P_CREEP_ALLOW, P_SLIDE_MIN,
@@ -252,7 +252,7 @@ class Simulator:
         n = self.wheel_dofs_n
         z = np.zeros((n, BANDW))
         self.cband = np.zeros((BANDW, n))              # diagonal-major (kernels.newmark_history_band)
-        self.kband, self.lu = z.copy(), z.copy()
+        self.kband, self.lu = z.copy(), np.zeros((n, LU_WIDTH))
         self.gcols = np.zeros((4, n))
         self.gmat = np.zeros((4, 4))
         self.u, self.ud, self.udd = np.zeros(n), np.zeros(n), np.zeros(n)
