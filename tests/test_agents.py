@@ -92,10 +92,12 @@ def test_controllers_take_batches_and_reset_their_memory_at_episode_start():
     agent = WheelSlideProtection().bind(env)
     batch = np.stack([obs, obs])
     actions, state = agent.predict(batch, None, np.array([True, True]))
-    assert actions.shape == (2, 4) and actions.dtype == np.float32 and len(state) == 2
-    state[0]["command"][:] = 123.0
+    assert actions.shape == (2, 4) and actions.dtype == np.float32 and state["command"].shape == (2, 4)
+    state["command"][0] = 123.0
+    kept = state["command"][1].copy()
     _, state2 = agent.predict(batch, state, np.array([True, False]))
-    assert state2[0]["command"][0] != 123.0 and state2[1]["command"][0] == state[1]["command"][0]
+    # row 0 restarted (a fresh WSP applies 40 % of the demand), row 1 went on from its memory (raised at the apply rate)
+    assert np.all(state2["command"][0] == 0.4 * 25e3) and np.all(state2["command"][1] > kept)
     single, _ = ConstantTorque(10e3).bind(env).predict(obs)
     assert single.shape == (4,)
     with pytest.raises(RuntimeError, match="bind"):
@@ -253,9 +255,14 @@ def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decis
         for j in range(3):
             action, state = agent.predict(obs, state, np.array([k == 0 and j == 0]))
             assert np.allclose(action, np.clip(policy_action[0], -1, 1), atol=1e-5), (k, j)
+            if j == 0:
+                decided = action.copy()
+            assert np.array_equal(action, decided)              # held for the interval
             obs, _, _, _, info = env.step(action)
         seen.add(tuple(np.round(action, 4)))
-        obs_t, _, _, infos = venv.step(policy_action)
+        # the training stack stepped with the agent's decision (SB3's own predict rounds differently in the 7th
+        # digit: agents.rl.policy_net)
+        obs_t, _, _, infos = venv.step(decided[None])
         assert infos[0]["time_s"] == pytest.approx(info["time_s"], abs=1e-9)
         assert infos[0]["speed_mps"] == pytest.approx(info["speed_mps"], rel=1e-12)
         assert np.allclose(infos[0]["creep"], info["creep"], rtol=1e-9, atol=1e-12)

@@ -44,16 +44,19 @@ def lock_flags(scenario, torques_nm, chunk_s: float = 0.05) -> np.ndarray:
     return lock_flags_many([(scenario, torques_nm)], chunk_s)[0]
 
 
-def lock_flags_many(jobs, chunk_s: float = 0.05) -> list[np.ndarray]:
+def lock_flags_many(jobs, chunk_s: float = 0.05, first_only: bool = False) -> list[np.ndarray]:
     """:func:`lock_flags` for many (scenario, torques) jobs, all their runs in one batch per model (train, track,
-    contact, numerics and track model: what the trains of a batch share)."""
-    trains, tbs, owner = [], [], []
+    contact, numerics and track model: what the trains of a batch share). With ``first_only`` only the first lock
+    of each job is wanted (the search's): a run stops once a run listed before it in its job has locked, and its
+    flag then reads False; the first True of each job is the one a full run gives."""
+    trains, tbs, owner, position = [], [], [], []
     for j, (scenario, torques_nm) in enumerate(jobs):
         torques = np.atleast_1d(np.asarray(torques_nm, dtype=np.float64))
         trains += [scenario] * torques.shape[0]
         tbs.append(np.repeat(torques[:, None], 4, axis=1))
         owner += [j] * torques.shape[0]
-    owner_a = np.array(owner)
+        position += list(range(torques.shape[0]))
+    owner_a, position_a = np.array(owner), np.array(position)
     tb_all = np.concatenate(tbs)
     locked = np.zeros(len(trains), dtype=np.bool_)
     groups: dict[tuple, list[int]] = {}           # a batch shares its model (brake_env.batch_simulator)
@@ -68,12 +71,17 @@ def lock_flags_many(jobs, chunk_s: float = 0.05) -> list[np.ndarray]:
         limits = np.array([sc.numerics.max_duration_s for sc in scenarios])
         lock = np.zeros(len(rows), dtype=np.bool_)
         running = np.ones(len(rows), dtype=np.bool_)
+        job, pos = owner_a[rows], position_a[rows]
         while running.any():
             batch.advance_steps(tb, steps, mask=running)
-            lock |= running & (batch.locked_time_s.max(axis=1) > 0.0)
+            new = running & (batch.locked_time_s.max(axis=1) > 0.0)
+            lock |= new
             for i, sim in enumerate(batch.simulators):
                 if running[i] and (lock[i] or sim.stopped or sim.time_s >= limits[i]):
                     running[i] = False
+            if first_only and new.any():
+                for j in set(job[new].tolist()):
+                    running &= ~((job == j) & (pos > pos[lock & (job == j)].min()))
         locked[rows] = lock
     return [locked[owner_a == j] for j in range(len(jobs))]
 
@@ -120,7 +128,7 @@ def optimal_constant_torques(scenarios, tolerance_nm: float = 10.0, high_nm: flo
             job = todo[key]
             trials[key] = (np.array([job["hi"]]) if job["first"]
                            else job["lo"] + (job["hi"] - job["lo"]) * np.arange(1, k + 1) / (k + 1))
-        flags_all = lock_flags_many([(todo[key]["scenario"], trials[key]) for key in live])
+        flags_all = lock_flags_many([(todo[key]["scenario"], trials[key]) for key in live], first_only=True)
         for key, flags in zip(live, flags_all):
             job, trial = todo[key], trials[key]
             if job["first"]:
