@@ -200,3 +200,24 @@ def test_vector_env_configs_are_checked():
                          dataclasses.replace(base, reward=base.reward)]) == [[0, 2, 3], [1]]
     with pytest.raises(ValueError, match="not an HSBrake id"):
         env_config_for("CartPole-v1")
+
+
+def test_the_batched_peak_adhesion_equals_the_numpy_grid():
+    """limits.PeakAdhesionBatch (one compiled loop over padded rail tables) against PeakAdhesion (numpy) on dry, wet
+    and a change of rail, with unloaded wheels and speeds down to 0, to rounding."""
+    from brake_env.limits import PeakAdhesion, PeakAdhesionBatch
+
+    env = gym.make("HSBrake-v0", rail="change")
+    env.reset(seed=1)
+    scenarios = [brake_env.build_scenario(70.0, r, "rigid") for r in ("dry", "wet")] + [env.unwrapped.simulator.scenario]
+    batch = PeakAdhesionBatch(scenarios)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        index = rng.integers(0, 3, 5)
+        v, fc, travel = rng.uniform(0.0, 90.0, 5), rng.uniform(0.0, 2e5, (5, 4)), rng.uniform(0.0, 800.0, 5)
+        fc[0, 1] = 0.0
+        out = batch(index, v, fc, travel)
+        for j in range(5):
+            ref = PeakAdhesion(scenarios[index[j]])(v[j], fc[j], travel[j])
+            np.testing.assert_allclose(out[j], ref, rtol=1e-14, atol=1e-9)
+        assert out[0, 1] == 0.0

@@ -154,3 +154,28 @@ def test_banded_stiffness_solve_matches_the_dense_one():
     rhs = np.random.default_rng(0).normal(size=(mesh.n_dof, 3))
     dense = np.linalg.solve(mats.at(70.0, -2.0)[2], rhs)
     np.testing.assert_allclose(mats.solve_stiffness(70.0, -2.0, rhs), dense, rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 8, 9, 10, 30, 282])
+def test_the_two_row_band_solve_matches_a_dense_solve(n):
+    """kernels.band_lu / band_solve on a diagonally dominant band of half width 3: the two-row substitutions (an LU
+    of LU_WIDTH columns) and the row-by-row ones (BANDW columns) both solve to rounding, at every size around the
+    switch between them (n > 8)."""
+    from brake_env import kernels
+    from brake_env.layout import BANDW, HALF, LU_WIDTH
+
+    rng = np.random.default_rng(n)
+    a = np.zeros((n, n))
+    band = np.zeros((n, LU_WIDTH))
+    for i in range(n):
+        for j in range(max(0, i - HALF), min(n, i + HALF + 1)):
+            a[i, j] = rng.normal() + (10.0 if i == j else 0.0)
+            band[i, HALF + j - i] = a[i, j]
+    plain = band[:, :BANDW].copy()
+    assert kernels.band_lu(band) and kernels.band_lu(plain)
+    b = rng.normal(size=n)
+    ref = np.linalg.solve(a, b)
+    for lu in (band, plain):
+        x = b.copy()
+        kernels.band_solve(lu, x)
+        assert np.max(np.abs(x - ref)) <= 1e-14 * np.max(np.abs(ref))
