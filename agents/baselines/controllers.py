@@ -464,16 +464,7 @@ class CreepOracle(SlipPI):
 
     def __init__(self) -> None:
         super().__init__()
-        self.rows = ScenarioValues()
-
-    @property
-    def target(self) -> float | None:
-        """The target of row 0 (a lone env's), None before its first episode."""
-        return self.rows.values.get(0)
-
-    @target.setter
-    def target(self, value) -> None:          # SlipPI's constructor sets a default: the oracle has none
-        pass
+        self.rows = ScenarioValues()          # the searched target of each batch row (SlipPI's ``target`` unused)
 
     def on_reset(self, env, info, index: int = 0) -> None:
         self.rows.set(index, best_creep_target(env))
