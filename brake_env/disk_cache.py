@@ -15,7 +15,7 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["cache_dir", "scenario_key", "cached_json"]
+__all__ = ["cache_dir", "scenario_key", "cached_json", "store_json"]
 
 
 def cache_dir() -> Path:
@@ -40,8 +40,6 @@ def cached_json(name: str, key: str, compute: Callable[[], Any] | None, check: C
     TypeError for a bad one); an entry it refuses is recomputed with a warning naming the file, and rewritten.
     A cache that cannot be written is warned about and the result used as it is. With ``compute`` None, only a
     look-up: None when there is no valid entry."""
-    from .atomic_io import OutputError, atomic_write_json
-
     path = cache_dir() / name / f"{key}.json"
     if use_cache and path.exists():
         try:
@@ -52,8 +50,16 @@ def cached_json(name: str, key: str, compute: Callable[[], Any] | None, check: C
         return None
     value = compute()
     if use_cache:
-        try:
-            atomic_write_json(path, value)
-        except OutputError as err:
-            warnings.warn(f"{err}; the result is not cached", stacklevel=3)
+        store_json(name, key, value)
     return check(value)
+
+
+def store_json(name: str, key: str, value: Any) -> None:
+    """Write ``value`` (a JSON value) as the entry NAME/KEY, atomically; a cache that cannot be written is warned
+    about, not an error."""
+    from .atomic_io import OutputError, atomic_write_json
+
+    try:
+        atomic_write_json(cache_dir() / name / f"{key}.json", value)
+    except OutputError as err:
+        warnings.warn(f"{err}; the result is not cached", stacklevel=3)

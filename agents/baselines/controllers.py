@@ -111,16 +111,8 @@ def optimal_constant_torques(scenarios, tolerance_nm: float = 10.0, high_nm: flo
         raise ValueError(f"points = {points!r} is outside the allowed range [1, inf) (an integer)")
     k = int(points)
     keys = [f"{scenario_key(sc)}:{tolerance_nm:g}:{high_nm:g}" for sc in scenarios]
-    found: dict[str, float] = {}
-    todo: dict[str, dict] = {}
-    for sc, key in zip(scenarios, keys):
-        if key in found or key in todo:
-            continue
-        cached = _disk_cached("optimal_constant_torque.json", key, None, use_cache) if use_cache else None
-        if cached is not None:
-            found[key] = cached
-        else:
-            todo[key] = {"scenario": sc, "lo": 0.0, "hi": float(high_nm), "first": True, "open": True}
+    found, todo = _cached_or_todo(_TORQUE_CACHE, keys, scenarios, use_cache, lambda sc: {
+        "scenario": sc, "lo": 0.0, "hi": float(high_nm), "first": True, "open": True})
     while any(job["open"] for job in todo.values()):
         live = [key for key, job in todo.items() if job["open"]]
         trials = {}
@@ -142,8 +134,7 @@ def optimal_constant_torques(scenarios, tolerance_nm: float = 10.0, high_nm: flo
                 job["hi"] = trial[first] if first < k else job["hi"]
             if job["hi"] - job["lo"] <= tolerance_nm:
                 job["open"] = False
-    for key, job in todo.items():
-        found[key] = _disk_cached("optimal_constant_torque.json", key, lambda v=float(job["lo"]): v, use_cache)
+    _keep_found(_TORQUE_CACHE, found, {key: job["lo"] for key, job in todo.items()}, use_cache)
     return [found[key] for key in keys]
 
 
@@ -165,6 +156,35 @@ def _disk_cached(filename: str, key: str, compute, use_cache: bool) -> float | N
 
     wrapped = None if compute is None else (lambda: {"value": float(compute())})
     return cached_json(Path(filename).stem, key, wrapped, _finite_value, use_cache)
+
+
+_TORQUE_CACHE, _CREEP_CACHE = "optimal_constant_torque.json", "creep_oracle.json"
+
+
+def _cached_or_todo(filename: str, keys: list[str], items: list, use_cache: bool, new_job) -> tuple[dict, dict]:
+    """For a batch of searches, each distinct key once: (the values the disk cache holds, by key; a job
+    ``new_job(item)`` for every other key)."""
+    found: dict[str, float] = {}
+    todo: dict[str, dict] = {}
+    for item, key in zip(items, keys):
+        if key in found or key in todo:
+            continue
+        cached = _disk_cached(filename, key, None, use_cache) if use_cache else None
+        if cached is not None:
+            found[key] = cached
+        else:
+            todo[key] = new_job(item)
+    return found, todo
+
+
+def _keep_found(filename: str, found: dict[str, float], searched: dict[str, float], use_cache: bool) -> None:
+    """Add the searched values to ``found`` and write each to the disk cache."""
+    from brake_env.disk_cache import store_json
+
+    for key, value in searched.items():
+        found[key] = float(value)
+        if use_cache:
+            store_json(Path(filename).stem, key, {"value": found[key]})
 
 
 class OptimalConstantTorque(Controller):
@@ -414,17 +434,9 @@ def best_creep_targets(envs, lo: float = 0.004, hi: float = 0.12, points: int = 
     side by side: each round's grids of all of them in one batch, runs cut short once they cannot win
     (:func:`creep_target_runs` with ``prune``). The same targets as one search at a time."""
     keys = [_creep_key(env, lo, hi, points, rounds) for env in envs]
-    found: dict[str, float] = {}
-    todo: dict[str, dict] = {}
-    for env, key in zip(envs, keys):
-        if key in found or key in todo:
-            continue
-        cached = _disk_cached("creep_oracle.json", key, None, use_cache) if use_cache else None
-        if cached is not None:
-            found[key] = cached
-        else:
-            todo[key] = {"kwargs": _episode_env_kwargs(env), "grid": np.geomspace(lo, hi, points), "best_t": None,
-                         "best_d": np.inf, "rounds": 0, "open": True}
+    found, todo = _cached_or_todo(_CREEP_CACHE, keys, envs, use_cache, lambda env: {
+        "kwargs": _episode_env_kwargs(env), "grid": np.geomspace(lo, hi, points), "best_t": None, "best_d": np.inf,
+        "rounds": 0, "open": True})
     while any(job["open"] for job in todo.values()):
         live = [key for key, job in todo.items() if job["open"]]
         results = creep_target_runs([(todo[key]["kwargs"], todo[key]["grid"]) for key in live], prune=True)
@@ -440,9 +452,9 @@ def best_creep_targets(envs, lo: float = 0.004, hi: float = 0.12, points: int = 
                 continue
             ratio = job["grid"][1] / job["grid"][0]
             job["grid"] = np.geomspace(job["grid"][k] / ratio, job["grid"][k] * ratio, points)
-    for key, job in todo.items():
-        value = float(lo) if job["best_t"] is None else job["best_t"]     # every target locked: the gentlest one
-        found[key] = _disk_cached("creep_oracle.json", key, lambda v=value: v, use_cache)
+    # every target locked: the gentlest one
+    _keep_found(_CREEP_CACHE, found, {key: lo if job["best_t"] is None else job["best_t"] for key, job in todo.items()},
+                use_cache)
     return [found[key] for key in keys]
 
 
