@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import kernels
-from .layout import ST_OK, ST_STOPPED, BANDW, HALF, LU_WIDTH, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
+from .layout import ST_OK, BANDW, HALF, LU_WIDTH, N_LW, N_PARAMS, N_SCALARS, N_TRAIN_VERTICAL, N_WHEEL_ROWS, S_V, W_LOCKED_TIME, W_TCMD
 from .options import build_scenario
 from .params import Scenario
 from .simulator import Simulator, validate_torques
@@ -163,13 +163,10 @@ class BatchSimulator:
             active[:] = m
         sims = self.simulators
         for i in np.flatnonzero(active):
-            sim = sims[i]
-            if sim.status == ST_STOPPED:
+            if sims[i].stopped:
                 active[i] = False
                 continue
-            src = self._sources[i]
-            if src is None or src[0] is not sim._scenario.rail or src[1] is not sim._scenario.irregularity:
-                self._sync_scenario(i)
+            self._sync_scenario(i)
         self._store["wh"][active, W_TCMD] = tb[active]
         if not active.any():
             return self.stopped
@@ -192,7 +189,7 @@ class BatchSimulator:
     # ---------------------------------------------------------------- read-only state, (B,) or (B, 4)
     @property
     def stopped(self) -> np.ndarray:
-        return np.array([s.status == ST_STOPPED for s in self.simulators])
+        return np.array([s.stopped for s in self.simulators])
 
     @property
     def speed_mps(self) -> np.ndarray:

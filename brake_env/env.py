@@ -14,7 +14,7 @@ from .env_config import (IRREGULARITY_CHOICES, RAIL_CHOICES, EnvConfig,
                          check_irregularity, check_rail, check_speed)
 from .options import build_scenario
 from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_adhesion
-from .layout import ST_STOPPED, S_A, S_S, S_STOP_S, S_STOP_T, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
+from .layout import S_A, S_S, S_STOP_S, S_STOP_T, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
 
 
@@ -494,7 +494,7 @@ class HSBrakeEnv(gym.Env):
         limit), infos as arrays (B, ...), and per env the extra info of an ended episode (``braking``,
         ``terminated_on_lock``) or None."""
         travel0, locked0, excess0, time0 = before
-        stopped = np.array([e._sim.status == ST_STOPPED for e in envs])
+        stopped = np.array([e._sim.stopped for e in envs])
         w = self.weights
         travel = np.where(stopped, sc[:, S_STOP_S], sc[:, S_S])   # at the stop, the braking distance
         terms = {

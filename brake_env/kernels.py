@@ -287,8 +287,7 @@ def newmark_history_band(mband_t, cband_t, u, ud, udd, work, rhs, a0, a1, a2, a3
             continue
         acc = 0.0
         for k in range(max(0, HALF - i), min(BANDW, n - i + HALF)):
-            j = i + k - HALF + HALF
-            acc += mband_t[k, i] * p[j] + cband_t[k, i] * q[j]
+            acc += mband_t[k, i] * p[i + k] + cband_t[k, i] * q[i + k]      # p, q padded by HALF
         rhs[i] = acc
 
 

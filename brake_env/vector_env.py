@@ -100,25 +100,29 @@ def _autoreset_mode(value: Any) -> AutoresetMode:
     raise ValueError(f"autoreset_mode = {value!r}: must be 'next_step', 'same_step' or 'disabled' (or an AutoresetMode)")
 
 
-def batch_groups(configs: Sequence[Any]) -> list[list[int]]:
-    """The indices of ``configs`` (EnvConfig) grouped into sets that one vector env can hold (``configs=``): equal
-    but for their scenario group, and on one track model; groups in order of first appearance."""
+def _shared_part(config: Any) -> Any:
+    """What the envs of one vector env must have in common: everything but the scenario group, whose track
+    model stands in for it."""
     import dataclasses
 
     from .env_config import ScenarioConfig
 
-    groups: dict[Any, list[int]] = {}
-    keys: list[Any] = []
+    return dataclasses.replace(config, scenario=ScenarioConfig(track=config.scenario.track))
+
+
+def batch_groups(configs: Sequence[Any]) -> list[list[int]]:
+    """The indices of ``configs`` (EnvConfig) grouped into sets that one vector env can hold (``configs=``): equal
+    but for their scenario group, and on one track model; groups in order of first appearance."""
+    groups: list[tuple[Any, list[int]]] = []          # (shared part, indices): configs need not be hashable
     for i, config in enumerate(configs):
-        key = (dataclasses.replace(config, scenario=ScenarioConfig()), config.scenario.track)
-        for known in keys:
-            if known == key:
-                key = known
+        part = _shared_part(config)
+        for known, indices in groups:
+            if known == part:
+                indices.append(i)
                 break
         else:
-            keys.append(key)
-        groups.setdefault(id(key), []).append(i)
-    return list(groups.values())
+            groups.append((part, [i]))
+    return [indices for _, indices in groups]
 
 
 def _check_configs(configs: Sequence[Any], num_envs: Any, env_kwargs: dict[str, Any]) -> list[Any]:
@@ -134,18 +138,21 @@ def _check_configs(configs: Sequence[Any], num_envs: Any, env_kwargs: dict[str, 
         raise ValueError("configs is empty: give one EnvConfig per env")
     if num_envs not in (1, len(configs)):
         raise ValueError(f"num_envs = {num_envs!r} with {len(configs)} configs: leave num_envs out or make them agree")
-    first = configs[0]
     for i, config in enumerate(configs):
         if not isinstance(config, EnvConfig):
             raise ValueError(f"configs[{i}] is a {type(config).__name__}: must be an EnvConfig")
-        if dataclasses.replace(config, scenario=first.scenario) != first:
-            groups = [f.name for f in dataclasses.fields(EnvConfig) if f.name != "scenario"
-                      and getattr(config, f.name) != getattr(first, f.name)]
+    first = configs[0]
+    shared = _shared_part(first)
+    for i, config in enumerate(configs):
+        if _shared_part(config) == shared:
+            continue
+        groups = [f.name for f in dataclasses.fields(EnvConfig) if f.name != "scenario"
+                  and getattr(config, f.name) != getattr(first, f.name)]
+        if groups:
             raise ValueError(f"configs[{i}] differs from configs[0] in {groups}: the envs of one vector env share "
                              "everything but their scenario group")
-        if config.scenario.track != first.scenario.track:
-            raise ValueError(f"configs[{i}] has track {config.scenario.track!r}, configs[0] {first.scenario.track!r}: "
-                             "one track model per vector env")
+        raise ValueError(f"configs[{i}] has track {config.scenario.track!r}, configs[0] {first.scenario.track!r}: "
+                         "one track model per vector env")
     return configs
 
 

@@ -238,6 +238,17 @@ class OptimalConstantTorque(Controller):
 # ---------------------------------------------------------------- wheel-slide protection
 
 
+def wheel_reference_speed(memory: dict[str, np.ndarray], speed_mps: np.ndarray, decel_mps2: float,
+                          dt: float) -> np.ndarray:
+    """The train speed as a controller without a speed sensor estimates it from the wheels' circumferential speeds
+    ``speed_mps`` (n, 4): the fastest wheel, the estimate falling at most at ``decel_mps2``, started at the fastest
+    wheel on a row's first call. Updates ``memory["v_ref"]`` and ``memory["started"]`` (n,); returns the estimate."""
+    fastest = speed_mps.max(axis=1)
+    memory["v_ref"] = np.where(memory["started"], np.maximum(fastest, memory["v_ref"] - decel_mps2 * dt), fastest)
+    memory["started"][:] = True
+    return memory["v_ref"]
+
+
 class WheelSlideProtection(Controller):
     """A classic wheel-slide protection (WSP) under a full brake demand.
 
@@ -270,13 +281,9 @@ class WheelSlideProtection(Controller):
 
     def torques(self, q, m):
         speed = q["wheel_speed_rad_s"] * self.rw            # wheel circumferential speeds (m/s)
-        fastest = speed.max(axis=1)
         new = ~m["started"]
-        m["v_ref"][new] = fastest[new]
         m["prev_speed"][new] = speed[new]
-        m["started"][:] = True
-        m["v_ref"] = np.maximum(fastest, m["v_ref"] - self.reference_decel * self.dt)
-        v_ref = np.maximum(m["v_ref"], 0.5)
+        v_ref = np.maximum(wheel_reference_speed(m, speed, self.reference_decel, self.dt), 0.5)
         slip = (v_ref[:, None] - speed) / v_ref[:, None]
         wheel_decel = (m["prev_speed"] - speed) / self.dt
         m["prev_speed"] = speed.copy()
@@ -332,11 +339,7 @@ class SlipPI(Controller):
         if "train_speed_mps" in q:
             v = q["train_speed_mps"]
         else:
-            fastest = speed.max(axis=1)
-            new = ~m["started"]
-            m["v_ref"] = np.where(new, fastest, np.maximum(fastest, m["v_ref"] - self.reference_decel * self.dt))
-            m["started"][:] = True
-            v = m["v_ref"]
+            v = wheel_reference_speed(m, speed, self.reference_decel, self.dt)
         n = speed.shape[0]
         return creep_pi_torques(self.target_rows(n, m), q["wheel_speed_rad_s"], np.asarray(v), m["integral"],
                                 self.rw, self.dt, self.max_torque_nm, self.kp, self.ki)

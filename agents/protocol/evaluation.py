@@ -16,7 +16,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from brake_env.env import unbatch_infos
+from brake_env.env_config import EnvConfig
 from brake_env.limits import PeakAdhesionBatch, adhesion_limit
+from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
 
 __all__ = ["EpisodeResult", "EpisodeMeter", "run_episode", "run_episodes", "env_config_for", "evaluate_case",
            "evaluate_cases_batched", "summarise", "format_table", "comparison_table", "TABLE_COLUMNS"]
@@ -140,8 +143,6 @@ def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5, measure: 
 def env_config_for(env_id: str, env_kwargs: dict[str, Any] | None = None):
     """The :class:`~brake_env.env_config.EnvConfig` that ``gymnasium.make(env_id, **env_kwargs)`` builds (an HSBrake id:
     its registered keywords, then ``env_kwargs``)."""
-    from brake_env.env_config import EnvConfig
-
     spec = gym.spec(env_id)
     if spec.entry_point != "brake_env.env:HSBrakeEnv":
         raise ValueError(f"env_id = {env_id!r}: not an HSBrake id (its entry point is {spec.entry_point!r})")
@@ -160,23 +161,19 @@ def run_episodes(episodes: list[tuple[Any, Any, int]], record_every: int = 5, me
     the batch. The results are those of :func:`run_episode` on each episode alone, bit for bit (tested), given
     agents whose rows do not depend on each other (SB3's ``predict`` with a torch policy does not guarantee it;
     the shipped agents do, :mod:`agents.rl.policy_net`). ``on_result(i, result)`` is called as episode i ends."""
-    from brake_env.env import unbatch_infos
-    from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
-
     results: list[EpisodeResult | None] = [None] * len(episodes)
     configs = [config for _, config, _ in episodes]
     for group in batch_groups(configs):
         venv = HSBrakeVectorEnv(configs=[configs[i] for i in group], autoreset_mode="disabled", prewarm=False,
                                 num_threads=num_threads)
         try:
-            _run_group(venv, [episodes[i] for i in group], group, results, record_every, measure, on_result,
-                       unbatch_infos)
+            _run_group(venv, [episodes[i] for i in group], group, results, record_every, measure, on_result)
         finally:
             venv.close()
     return results
 
 
-def _run_group(venv, episodes, index, results, record_every, measure, on_result, unbatch_infos) -> None:
+def _run_group(venv, episodes, index, results, record_every, measure, on_result) -> None:
     n = venv.num_envs
     obs, infos = venv.reset(seed=[seed for _, _, seed in episodes])
     reset_infos = unbatch_infos(infos, n)
