@@ -16,7 +16,7 @@ from .base import Agent
 from .baselines.controllers import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
 
 __all__ = ["POLICIES", "MANIFEST", "ShippedAgent", "shipped_agents", "make_agent", "check_agent_name", "NAMES",
-           "FIXED_NAMES", "BASELINE_NAMES"]
+           "FIXED_NAMES", "BASELINE_NAMES", "describe_agent"]
 
 POLICIES = Path(__file__).resolve().parent / "policies"
 MANIFEST = POLICIES / "manifest.yml"
@@ -124,4 +124,28 @@ def make_agent(name: str, trust: bool = False) -> Agent:
         from .rl.loading import load
 
         return load(Path(name), trust=trust)     # a missing path raises FileNotFoundError naming it
+    raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")
+
+
+def describe_agent(name: str) -> str:
+    """One line saying what ``name`` means: a baseline, a shipped agent (its seed and checkpoint), or a run
+    folder's protocol-chosen checkpoint (or its final model, for a run without one)."""
+    if name.startswith("constant:"):
+        return f"{name}: a constant torque on every wheel"
+    if name in BASELINE_NAMES:
+        return f"{name}: a rule-based baseline"
+    if name in LEARNED_NAMES:
+        entry = shipped_agents()[name]
+        return f"{name}: {entry.recipe}, {entry.shipped}/{entry.checkpoint} (the protocol-chosen checkpoint)"
+    if _is_path(name):
+        from .rl.loading import chosen_checkpoint, resolve_model
+
+        path = Path(name)
+        model, _, _ = resolve_model(path)
+        if path.is_dir():
+            chosen = chosen_checkpoint(path)
+            if chosen is not None:
+                return f"{name}: a run folder, its protocol-chosen checkpoint {model.relative_to(path)}"
+            return f"{name}: a run folder without a validation curve, its final model {model.relative_to(path)}"
+        return f"{name}: the saved model {model}"
     raise ValueError(f"agent {name!r} unknown: use one of {', '.join(NAMES)}")

@@ -6,7 +6,7 @@ Public API: :func:`simulate_braking`, :func:`simulate_moving_loads`, :class:`Sim
 
 from .options import build_scenario, option_names
 from .params import (
-    DRY, WET, AdhesionParams, ContactParams, Irregularity, NumericsParams, RailCondition, Scenario,
+    DRY, LOW, WET, AdhesionParams, ContactParams, Irregularity, NumericsParams, RailCondition, Scenario,
     TrackParams, TrainParams,
 )
 from .moving_loads import MovingLoadResult, simulate_moving_loads
@@ -17,7 +17,7 @@ from .simulator import (
 __version__ = "0.2.0"
 
 __all__ = [
-    "AdhesionParams", "BrakingResult", "MovingLoadResult", "simulate_moving_loads", "ContactParams", "DRY", "Irregularity", "NumericsParams",
+    "AdhesionParams", "BrakingResult", "MovingLoadResult", "simulate_moving_loads", "ContactParams", "DRY", "Irregularity", "LOW", "NumericsParams",
     "RailCondition", "Scenario", "SimulationDivergedError", "SimulationError", "Simulator", "TrackParams",
     "TrainParams", "WET", "build_scenario", "option_names", "simulate_braking", "validate_torques",
 ]

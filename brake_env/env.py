@@ -13,7 +13,7 @@ from gymnasium import spaces
 from .env_config import (IRREGULARITY_CHOICES, RAIL_CHOICES, EnvConfig,
                          check_irregularity, check_rail, check_speed)
 from .options import build_scenario
-from .params import DRY, WET, AdhesionParams, Irregularity, RailCondition, as_adhesion
+from .params import AdhesionParams, Irregularity, RailCondition, as_adhesion
 from .layout import S_A, S_S, S_STOP_S, S_STOP_T, S_T, S_V, W_CREEP, W_CREEP_EXCESS, W_F, W_FC, W_LOCKED, W_LOCKED_TIME, W_OMEGA, W_TB, W_TCMD
 from .simulator import Simulator
 
@@ -167,9 +167,11 @@ class HSBrakeEnv(gym.Env):
     ``env.unwrapped.episode_config()`` the config that rebuilds the current episode:
 
     - ``initial_speed_mps``: a speed or a ``(low, high)`` range (m/s), default 70;
-    - ``rail``: ``"dry"``, ``"wet"``, ``"change"`` (dry, then wet from a point drawn uniformly in
-      ``wet_start_m`` ahead of the train's centre at brake application, up to ``wet_length_m`` long or
-      to the end: the sudden loss of adhesion of the EN 15595 WSP tests), a sequence of these (one drawn
+    - ``rail``: ``"dry"``, ``"wet"``, ``"low"`` (contaminated rail, peak adhesion 0.07-0.09: the low-adhesion
+      tests of EN 15595), ``"change"`` (dry, then wet from a point drawn uniformly in ``wet_start_m`` ahead
+      of the train's centre at brake application, up to ``wet_length_m`` long or to the end: the sudden loss
+      of adhesion of the EN 15595 WSP tests; ``change_rails`` (default ``("dry", "wet")``) names the rails
+      before and after, e.g. ``("wet", "dry")`` or ``("dry", "low")``), a sequence of these (one drawn
       per episode), an ``AdhesionParams`` or a ``RailCondition``;
     - ``irregularity``: ``"sinusoid"`` (the paper's 1.5 mm, 3 m), ``"random"`` (German high-speed
       spectrum, ``irregularity_level`` "low" or "high", a new profile every episode), ``"smooth"``, a
@@ -229,7 +231,7 @@ class HSBrakeEnv(gym.Env):
         """The config's values as the attributes the step code reads (one place that unpacks it)."""
         sc, ob, rw, ac = self.config.scenario, self.config.observation, self.config.reward, self.config.actuator
         self._speed_range, self._rail_spec, self._irr_spec = sc.speed_range_mps, sc.rail, sc.irregularity
-        self.wet_start_m, self.wet_length_m = sc.wet_start_m, sc.wet_length_m
+        self.wet_start_m, self.wet_length_m, self.change_rails = sc.wet_start_m, sc.wet_length_m, sc.change_rails
         self.irregularity_level, self.track, self.max_episode_s = sc.irregularity_level, sc.track, sc.max_episode_s
         self.slide_start_probability, self.slide_start_creep = sc.slide_start_probability, sc.slide_start_creep
         self.observe_train_speed, self.sensor_noise = ob.observe_train_speed, ob.sensor_noise
@@ -299,7 +301,7 @@ class HSBrakeEnv(gym.Env):
             return spec
         choice = spec[0]
         if choice == "change":
-            return RailCondition.change(DRY, WET, self.wet_start_m[0])
+            return RailCondition.change(*self.change_rails, self.wet_start_m[0])
         return as_adhesion(choice)
 
     def _fixed_irregularity(self) -> Irregularity:
@@ -345,7 +347,7 @@ class HSBrakeEnv(gym.Env):
         if choice == "change":
             start = float(rng.uniform(*self.wet_start_m))
             until = None if self.wet_length_m is None else start + self.wet_length_m
-            return RailCondition.change(DRY, WET, start, until), "change", start
+            return RailCondition.change(*self.change_rails, start, until), "change", start
         return as_adhesion(choice), choice, None
 
     def _draw_irregularity(self, spec: Any, rng: np.random.Generator) -> tuple[Irregularity, str]:

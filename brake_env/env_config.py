@@ -20,9 +20,10 @@ import numpy as np
 from .params import AdhesionParams, Irregularity, RailCondition
 
 __all__ = ["ScenarioConfig", "ObservationConfig", "RewardConfig", "ActuatorConfig", "EnvConfig", "RAIL_CHOICES",
-           "IRREGULARITY_CHOICES", "SHAPING_POTENTIALS", "check_speed", "check_rail", "check_irregularity"]
+           "ADHESION_PRESETS", "IRREGULARITY_CHOICES", "SHAPING_POTENTIALS", "check_speed", "check_rail", "check_irregularity"]
 
-RAIL_CHOICES = ("dry", "wet", "change")
+RAIL_CHOICES = ("dry", "wet", "low", "change")
+ADHESION_PRESETS = ("dry", "wet", "low")
 IRREGULARITY_CHOICES = ("sinusoid", "random", "smooth")
 SHAPING_POTENTIALS = ("energy", "speed")
 
@@ -101,9 +102,10 @@ class ScenarioConfig:
     """What an episode brakes on, and how long it may last (Starting State, Episode End)."""
 
     initial_speed_mps: Any = 70.0               # a speed, or (low, high) drawn uniformly per episode
-    rail: Any = "dry"                           # "dry" | "wet" | "change", a sequence of them, or an object
+    rail: Any = "dry"                           # "dry" | "wet" | "low" | "change", a sequence of them, or an object
     wet_start_m: tuple[float, float] = (30.0, 300.0)
     wet_length_m: float | None = None
+    change_rails: tuple[str, str] = ("dry", "wet")  # what "change" turns from and to
     irregularity: Any = "sinusoid"              # "sinusoid" | "random" | "smooth", a sequence, or an Irregularity
     irregularity_level: str = "low"
     track: str = "mem"                          # "mem" | "rigid"
@@ -118,6 +120,11 @@ class ScenarioConfig:
                                 "(low, high) in m with 0 <= low <= high"))
         if self.wet_length_m is not None:
             _set(self, wet_length_m=_at_least("wet_length_m", self.wet_length_m, 0.0, closed=False))
+        pair = tuple(self.change_rails) if isinstance(self.change_rails, (list, tuple)) else ()
+        if len(pair) != 2 or any(r not in ADHESION_PRESETS for r in pair) or pair[0] == pair[1]:
+            raise ValueError(f"change_rails = {self.change_rails!r}: must be two different rails of {ADHESION_PRESETS} "
+                             "(before, after)")
+        _set(self, change_rails=pair)
         if self.irregularity_level not in ("low", "high"):
             raise ValueError(f"irregularity_level = {self.irregularity_level!r}: must be 'low' or 'high'")
         if self.track not in ("mem", "rigid"):

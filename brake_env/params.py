@@ -216,7 +216,10 @@ class AdhesionParams:
 
 DRY = AdhesionParams(kA=1.00, kS=0.40, mu0=0.55, A=0.40, B=0.60, name="dry")
 WET = AdhesionParams(kA=0.30, kS=0.10, mu0=0.30, A=0.40, B=0.20, name="wet")
-_PRESETS = {"dry": DRY, "wet": WET}
+# contaminated rail of the low-adhesion WSP tests (EN 15595): Polach's wet curve shape with mu0 = 0.10, whose
+# peak adhesion is 0.072-0.092 between 90 and 5 m/s at the static load (docs/physics.md, "The low-adhesion rail")
+LOW = AdhesionParams(kA=0.30, kS=0.10, mu0=0.10, A=0.40, B=0.20, name="low")
+_PRESETS = {"dry": DRY, "wet": WET, "low": LOW}
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -399,7 +399,9 @@ def test_seeds_side_by_side_with_the_protocol_then_aggregate(tmp_path):
         val = json.loads((run / "eval" / "validation.json").read_text())
         test = json.loads((run / "test.json").read_text())
         assert val["timesteps"][0] == 128 and val["best"]["timesteps"] in val["timesteps"]
-        assert len(test["scenarios"]) == 2 and (run / test["checkpoint"]).exists()
+        # the first two cases of the test suite: two profiles of its first group
+        assert test["suite"] == "test@2" and test["scenarios"] == ["50 m/s dry"] and len(test["eta"][0]) == 2
+        assert (run / test["checkpoint"]).exists()
         assert yaml.safe_load((run / "config.yml").read_text())["seed"] == s
     agg = subprocess.run([sys.executable, "-m", "agents.protocol.aggregate", f"tiny={out}/seed_*", "--out", str(tmp_path / "agg"),
                           "--reps", "200"], cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -593,7 +595,8 @@ def test_protocol_callback_keeps_only_the_best_and_the_latest_checkpoint(tmp_pat
 
     monkeypatch.setattr(agents.rl.loading, "load", lambda path: None)
     monkeypatch.setattr(protocol, "evaluate_cases",
-                        lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[next(scores)]]})
+                        lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[v := next(scores)]],
+                                                      "eta": [[100.0 / (100.0 + v)]]})
     cb = protocol.ProtocolCallback(tmp_path, 100)
     cb.model = _SavingModel()
     kept = []
@@ -618,7 +621,7 @@ def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_re
 
     monkeypatch.setattr(agents.rl.loading, "load", lambda path: set_random_seed(3))      # what PPO.load does
     monkeypatch.setattr(protocol, "evaluate_cases",
-                        lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[1.0]]})
+                        lambda agent, cases, env_id: {"scenarios": ["a"], "over_limit_pct": [[1.0]], "eta": [[0.99]]})
 
     def draws():
         return torch.rand(3).tolist(), np.random.rand(3).tolist(), [random.random() for _ in range(3)]
@@ -641,13 +644,15 @@ def test_protocol_callback_restores_the_global_rngs_that_loading_a_checkpoint_re
 
 
 def test_protocol_scores_a_sliding_stop_as_failed():
+    from agents.protocol.suites import Case
     from agents.protocol.validation import evaluate_cases
 
-    cases = [{"initial_speed_mps": 30.0, "rail": "dry", "seed": 5}]
+    cases = [Case(group="30 m/s dry", env={"initial_speed_mps": 30.0, "rail": "dry"}, seed=5)]
     res = evaluate_cases(ConstantTorque(25e3), cases, env_id="HSBrakeFast-v0")         # locks every wheel
     clean = evaluate_cases(ConstantTorque(4e3), cases, env_id="HSBrakeFast-v0")
-    assert res["slid"] == [[True]] and res["over_limit_pct"] == [[None]]
+    assert res["slid"] == [[True]] and res["over_limit_pct"] == [[None]] and res["eta"] == [[0.0]]
     assert clean["slid"] == [[False]] and clean["over_limit_pct"][0][0] > 0
+    assert clean["eta"][0][0] == pytest.approx(100.0 / (100.0 + clean["over_limit_pct"][0][0]))
 
 
 def _wheel_info(rng, locked=(False, False, False, False), creep=(0.02, 0.03, 0.15, 0.01)):

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from brake_env import DRY, WET, ContactParams
+from brake_env import DRY, LOW, WET, ContactParams
 from brake_env.kernels import friction_coefficient, hertz_force, polach_force
 from brake_env.model import contact_ellipse, creep_coefficient, hertz_constant, kalker_c11
 from conftest import polach_reference
@@ -55,7 +55,7 @@ def test_creep_coefficient_scales_with_load():
     assert creep_coefficient(2 * Q0, cp, 0.46) == pytest.approx(c0 * 2 ** (2 / 3))
 
 
-@pytest.mark.parametrize("ad", [DRY, WET])
+@pytest.mark.parametrize("ad", [DRY, WET, LOW])
 def test_polach_against_independent_formula(ad):
     cg = creep_coefficient(Q0, ContactParams(), 0.46)
     v = 70.0
@@ -97,3 +97,18 @@ def test_dry_adhesion_peaks_near_one_percent_creep_and_falls_beyond():
     fw = np.array([polach_force(c * v, v, Q0, cg, *WET.as_row())[0] for c in creep])
     assert fw.max() < 0.6 * f.max()
     assert fw.max() / Q0 == pytest.approx(0.19, abs=0.03)
+
+
+def test_the_low_adhesion_rail_peaks_inside_the_en15595_band_at_every_speed():
+    """docs/physics.md, "The low-adhesion rail": the wet curve's shape at mu0 = 0.10, whose peak f/Q lies in
+    0.05-0.10 from 5 to 110 m/s (and below the wet rail's everywhere)."""
+    from brake_env.limits import peak_adhesion_force
+
+    cg = creep_coefficient(Q0, ContactParams(), 0.46)
+    peaks = {v: peak_adhesion_force(v, Q0, LOW.as_row(), cg, Q0)[0] / Q0 for v in (5.0, 35.0, 50.0, 90.0, 110.0)}
+    assert all(0.05 < p < 0.10 for p in peaks.values()), peaks
+    assert peaks[5.0] == pytest.approx(0.092, abs=5e-4) and peaks[50.0] == pytest.approx(0.077, abs=5e-4)
+    assert peaks[90.0] == pytest.approx(0.072, abs=5e-4)
+    assert (LOW.kA, LOW.kS, LOW.A, LOW.B) == (WET.kA, WET.kS, WET.A, WET.B) and LOW.mu0 == 0.10
+    for v in (5.0, 50.0, 90.0):
+        assert peaks[v] < 0.5 * peak_adhesion_force(v, Q0, WET.as_row(), cg, Q0)[0] / Q0

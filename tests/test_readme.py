@@ -77,6 +77,11 @@ def test_every_command_line_parses():
             from agents.registry import check_agent_name
 
             check_agent_name(protocol_parser().parse_args(args[3:]).agent)
+        elif args[1:3] == ["-m", "agents.benchmark"]:
+            from agents.benchmark import build_parser as benchmark_parser
+            from agents.protocol.suites import get_suite
+
+            get_suite(benchmark_parser().parse_args(args[3:]).suite)
         elif args[1:3] == ["-m", "agents.rl.normalization"]:
             assert "--trust" in args
         elif args[1].startswith("benchmarks/"):

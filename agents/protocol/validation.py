@@ -29,30 +29,31 @@ from stable_baselines3.common.callbacks import BaseCallback
 from brake_env.atomic_io import atomic_write_json
 
 from .aggregate import json_safe, mean_pct
-from .suites import ENV_ID, TEST, VALIDATION
+from .suites import ENV_ID, Suite, get_suite
 
 __all__ = ["evaluate_cases", "overall_mean_pct", "ProtocolCallback", "test_run"]
 
-def _label(case: dict[str, Any]) -> str:
-    return f"{case['initial_speed_mps']:g} m/s {case['rail']}"
-
-
-def evaluate_cases(agent, cases: list[dict[str, Any]], env_id: str = ENV_ID) -> dict[str, Any]:
-    """Run ``agent`` on each case (its own episode, random track profile, seeded), every case in one batch
-    (:func:`agents.protocol.evaluation.run_episodes`: the scores of one episode at a time, bit for bit); per
-    scenario label the list of distances over the adhesion limit (%)."""
+def evaluate_cases(agent, cases, env_id: str | None = None) -> dict[str, Any]:
+    """Run ``agent`` on each case of ``cases`` (a :class:`~agents.protocol.suites.Suite`, or a list of its
+    :class:`~agents.protocol.suites.Case`), every case in one batch (:func:`agents.protocol.evaluation.run_episodes`:
+    the scores of one episode at a time, bit for bit); per group, in case order, the distances over the
+    adhesion limit (%, None for a failed episode), the adhesion utilisations eta (0 for a failed one) and
+    which episodes slid."""
     from .evaluation import env_config_for, run_episodes
+    from .scores import episode_eta, failed
 
-    episodes = [(agent, env_config_for(env_id, {"initial_speed_mps": case["initial_speed_mps"], "rail": case["rail"],
-                                                "irregularity": "random"}), case["seed"]) for case in cases]
+    if isinstance(cases, Suite):
+        env_id, cases = env_id or cases.env_id, list(cases.cases)
+    env_id = env_id or ENV_ID
+    episodes = [(agent, env_config_for(env_id, case.env), case.seed) for case in cases]
     results = run_episodes(episodes, record_every=10**9, measure=False)
-    by_label: dict[str, list] = {}
-    slid: dict[str, list] = {}
+    out: dict[str, dict[str, list]] = {"over_limit_pct": {}, "eta": {}, "slid": {}}
     for case, r in zip(cases, results):
         sliding = any(t is not None for t in r.lock_time_s)
-        by_label.setdefault(_label(case), []).append(None if sliding else r.over_limit_pct)
-        slid.setdefault(_label(case), []).append(sliding)
-    return {"scenarios": list(by_label), "over_limit_pct": list(by_label.values()), "slid": list(slid.values())}
+        out["over_limit_pct"].setdefault(case.group, []).append(None if failed(r) else r.over_limit_pct)
+        out["eta"].setdefault(case.group, []).append(episode_eta(r))
+        out["slid"].setdefault(case.group, []).append(sliding)
+    return {"scenarios": list(out["eta"]), **{k: list(v.values()) for k, v in out.items()}}
 
 
 def overall_mean_pct(per_scenario: list[list]) -> float:
@@ -64,18 +65,21 @@ class ProtocolCallback(BaseCallback):
     """Every ``eval_freq`` env steps: save the model and its normalisation as a checkpoint in
     ``RUN/eval/``, score it on the validation set, append to ``eval/validation.json``; keep the best."""
 
-    def __init__(self, out: Path, eval_freq: int, cases: list[dict[str, Any]] | None = None,
-                 env_id: str = ENV_ID, restore_rng: bool = False) -> None:
+    def __init__(self, out: Path, eval_freq: int, suite: Suite | None = None, limit: int | None = None,
+                 env_id: str | None = None, restore_rng: bool = False) -> None:
         super().__init__()
         if not isinstance(restore_rng, bool):
             raise ValueError(f"protocol.restore_rng = {restore_rng!r}: must be true or false")
         self.restore_rng = restore_rng
         self.folder = Path(out) / "eval"
         self.eval_freq = int(eval_freq)
-        self.cases = cases or VALIDATION
-        self.env_id = env_id
+        suite = suite if suite is not None else get_suite("validation")
+        self.suite = suite.key
+        self.cases = list(suite.cases)[:limit]
+        self.env_id = env_id or suite.env_id
         self._last = 0
-        self.curve: dict[str, Any] = {"timesteps": [], "scenarios": None, "over_limit_pct": [], "best": None}
+        self.curve: dict[str, Any] = {"suite": self.suite, "timesteps": [], "scenarios": None, "over_limit_pct": [],
+                                      "eta": [], "best": None}
         saved = self.folder / "validation.json"
         if saved.exists():                       # a resumed run (train.py refuses a fresh run in a used folder)
             try:
@@ -93,6 +97,8 @@ class ProtocolCallback(BaseCallback):
         keep = [k for k, t in enumerate(c["timesteps"]) if t <= steps]
         c["timesteps"] = [c["timesteps"][k] for k in keep]
         c["over_limit_pct"] = [c["over_limit_pct"][k] for k in keep]
+        if "eta" in c:
+            c["eta"] = [c["eta"][k] for k in keep if k < len(c["eta"])]
         if c.get("best") is not None and c["best"]["timesteps"] > steps:
             rows = [(overall_mean_pct([[v] for v in c["over_limit_pct"][k]]), c["timesteps"][k])
                     for k in range(len(keep))]
@@ -131,6 +137,7 @@ class ProtocolCallback(BaseCallback):
         c["timesteps"].append(steps)
         c["scenarios"] = res["scenarios"]
         c["over_limit_pct"].append([mean_pct(eps) for eps in res["over_limit_pct"]])
+        c.setdefault("eta", []).append([float(np.mean(eps)) for eps in res["eta"]])
         score = overall_mean_pct(res["over_limit_pct"])
         best = c["best"]
         best_score = np.inf if best is None or best["mean_over_limit_pct"] is None else best["mean_over_limit_pct"]
@@ -161,17 +168,18 @@ def _set_rng_states(states: tuple) -> None:
     torch.set_rng_state(states[2])
 
 
-def test_run(out: Path, cases: list[dict[str, Any]] | None = None, limit: int | None = None) -> dict[str, Any]:
+def test_run(out: Path, suite: str = "test", limit: int | None = None) -> dict[str, Any]:
     """Score the validation-chosen checkpoint of a run (``eval/model_N_steps.zip``, loadable with
-    :func:`agents.rl.loading.load`) on the test set; writes ``RUN/test.json``."""
+    :func:`agents.rl.loading.load`) on the first ``limit`` cases of ``suite``; writes ``RUN/test.json``."""
     from ..rl.loading import load
 
     out = Path(out)
     val = json.loads((out / "eval" / "validation.json").read_text())
     best = val["best"]
     model = out / "eval" / best["model"]
-    res = evaluate_cases(load(model), (cases or TEST)[:limit], best.get("env", ENV_ID))
-    res.update({"checkpoint": f"eval/{best['model']}", "timesteps": best["timesteps"]})
+    chosen = get_suite(suite)
+    res = evaluate_cases(load(model), list(chosen.cases)[:limit], best.get("env", chosen.env_id))
+    res.update({"suite": chosen.key, "checkpoint": f"eval/{best['model']}", "timesteps": best["timesteps"]})
     atomic_write_json(out / "test.json", res)
     return res
 
@@ -204,8 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         agent = make_agent(args.agent)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"python -m agents.protocol.validation: {args.agent}: {err}") from None
-    res = evaluate_cases(agent, TEST)
-    res.update({"agent": args.agent})
+    res = evaluate_cases(agent, get_suite("test"))
+    res.update({"agent": args.agent, "suite": get_suite("test").key})
     atomic_write_json(args.out / "test.json", res)
     n = sum(len(eps) for eps in res["over_limit_pct"])
     print(f"{args.agent}: {n} test episodes, mean distance over the adhesion limit "

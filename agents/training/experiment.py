@@ -34,6 +34,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from ..rl.recipe import ALGOS, RECIPE_KEYS
+from ..protocol.suites import EVAL_ENV_SEED_OFFSET, TRAINING_SEED_LIMIT
 
 __all__ = ["DEFAULT_CONFIG", "StopOnSignal", "build_parser", "load_config", "portable_command", "git_commit", "plan_resume",
            "set_initial_action", "threads_per_job", "child_env", "run_command", "run_seeds", "train", "main"]
@@ -276,16 +277,19 @@ def _config_error(args: argparse.Namespace, err: Exception) -> SystemExit:
 
 
 def _protocol_callback(args: argparse.Namespace, out: Path, protocol: dict[str, Any]):
-    from ..protocol.suites import VALIDATION
+    from ..protocol.suites import get_suite
     from ..protocol.validation import ProtocolCallback
 
-    unknown = set(protocol) - {"eval_freq", "env", "validation", "test", "restore_rng"}
+    unknown = set(protocol) - {"eval_freq", "env", "suite", "validation", "test", "restore_rng"}
     if unknown:
-        raise _config_error(args, f"protocol keys {sorted(unknown)} are unknown; allowed: eval_freq, env, validation, "
-                                  "test, restore_rng")
+        raise _config_error(args, f"protocol keys {sorted(unknown)} are unknown; allowed: eval_freq, env, suite, "
+                                  "validation, test, restore_rng")
     try:
-        return ProtocolCallback(out, int(protocol.get("eval_freq", 100_000)), env_id=protocol.get("env", "HSBrake-v0"),
-                                cases=VALIDATION[:protocol.get("validation")],
+        suite = get_suite(str(protocol.get("suite", "validation@1")))     # a recipe naming none: the suite before versions
+        if suite.name != "validation":
+            raise ValueError(f"protocol.suite = {suite.key!r}: checkpoints are chosen on a validation suite")
+        return ProtocolCallback(out, int(protocol.get("eval_freq", 100_000)), suite=suite,
+                                limit=protocol.get("validation"), env_id=protocol.get("env"),
                                 restore_rng=protocol.get("restore_rng", False))
     except ValueError as err:
         raise _config_error(args, err) from None
@@ -351,7 +355,7 @@ def train(args: argparse.Namespace) -> int:
     try:
         env = make_training_env(args.env, cfg, args.seed, training=True,
                                 normalize_path=resume.normalization if resume else None)
-        eval_env = make_training_env(args.env, cfg, args.seed + 10_000, training=False, n_envs=1,
+        eval_env = make_training_env(args.env, cfg, args.seed + EVAL_ENV_SEED_OFFSET, training=False, n_envs=1,
                                      env_kwargs=cfg.get("eval_env_kwargs", {}))
     except (ValueError, TypeError) as err:
         raise _config_error(args, err) from None
@@ -427,13 +431,14 @@ def train(args: argparse.Namespace) -> int:
           f"({summary['steps_per_s']:.0f} steps/s); model in {out / 'model.zip'}")
     env.close()
     eval_env.close()
-    if protocol:
+    if protocol and protocol.get("test"):
         return _test(out, protocol)
     return 0
 
 
 def _test(out: Path, protocol: dict[str, Any]) -> int:
-    """Score a finished run's protocol-chosen checkpoint on the test set into ``test.json``."""
+    """Score a finished run's protocol-chosen checkpoint on the first ``protocol.test`` cases of the test suite into
+    ``test.json`` (a recipe's reported figure comes from ``python -m agents.benchmark`` on its fresh seeds)."""
     from brake_env.atomic_io import OutputError
 
     from ..protocol.validation import overall_mean_pct, test_run
@@ -448,9 +453,19 @@ def _test(out: Path, protocol: dict[str, Any]) -> int:
     return 0
 
 
+def check_seeds(seeds: list[int]) -> None:
+    """Training seeds lie in [0, TRAINING_SEED_LIMIT), so that no training stream starts where a benchmark suite's
+    episode does (agents.protocol.suites)."""
+    for s in seeds:
+        if not 0 <= s < TRAINING_SEED_LIMIT:
+            raise SystemExit(f"train.py: --seed {s}: must lie in [0, {TRAINING_SEED_LIMIT}) (seeds above are the "
+                             "benchmark suites' own)")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    check_seeds(args.seeds or [args.seed])
     if args.seeds:
         if args.resume:
             raise SystemExit("train.py: --seeds with --resume: resume each OUT/seed_S run on its own")
