@@ -208,6 +208,11 @@ def main(argv: list[str] | None = None) -> int:
 
     check_args(args)
     paths = check_outputs(args)
+    from agents.registry import describe_agent
+
+    for name in dict.fromkeys(args.agents or STANDARD_AGENTS):
+        if not name.startswith("constant:") and name not in STANDARD_AGENTS:
+            print(describe_agent(name))             # a run folder: which of its models this is
     t0 = time.perf_counter()
     cases = build_cases(args)
     # each finished episode is appended to OUT/episodes.jsonl as it finishes: a crash loses at most one

@@ -1,10 +1,10 @@
 """Evaluation speed: the protocol's validation of a trained model (what a training run pays every ``eval_freq``
-steps), one episode at a time through ``gymnasium.make`` and all six episodes in one batch.
+steps), one episode at a time through ``gymnasium.make`` and all of a suite's episodes in one batch.
 
-    python benchmarks/bench_eval.py [AGENT]
+    python benchmarks/bench_eval.py [AGENT [SUITE]]
 
-AGENT defaults to the shipped ``ppo`` (the seed and checkpoint agents/policies/manifest.yml names). It prints, per
-path, the wall time of the six validation episodes (best of 2, after one warm-up run that fills the
+AGENT defaults to the shipped ``ppo`` (the seed and checkpoint agents/policies/manifest.yml names), SUITE to
+``validation@1`` (the shipped recipes' validation). It prints, per path, the wall time of the suite's episodes (best of 2, after one warm-up run that fills the
 adhesion-limit cache and compiles numba), the env steps they took and the microseconds per env step, each beside
 the physics floor on this machine's cores. Both paths give the same scores, which it checks.
 """
@@ -22,26 +22,29 @@ import numpy as np  # noqa: E402
 
 import brake_env  # noqa: E402,F401
 from agents.protocol.evaluation import run_episode  # noqa: E402
-from agents.protocol.suites import VALIDATION  # noqa: E402
-from agents.protocol.validation import ENV_ID, evaluate_cases  # noqa: E402
+from agents.protocol.suites import get_suite  # noqa: E402
+from agents.protocol.validation import evaluate_cases  # noqa: E402
 from agents.registry import make_agent  # noqa: E402
 from brake_env.batch_simulator import max_threads  # noqa: E402
 from floor import floor_line, mem_step_us  # noqa: E402
 
 
+SUITE = get_suite(sys.argv[2] if len(sys.argv) > 2 else "validation@1")
+
+
 def one_at_a_time(agent) -> tuple[list[float | None], int]:
     """The validation scores episode by episode (the path before the batching) and the env steps taken."""
     scores, steps = [], 0
-    for case in VALIDATION:
-        env = gym.make(ENV_ID, initial_speed_mps=case["initial_speed_mps"], rail=case["rail"], irregularity="random")
-        r = run_episode(env, agent, case["seed"], record_every=10**9, measure=False)
+    for case in SUITE.cases:
+        env = gym.make(SUITE.env_id, **case.env)
+        r = run_episode(env, agent, case.seed, record_every=10**9, measure=False)
         steps += env.unwrapped._steps
         scores.append(None if any(t is not None for t in r.lock_time_s) else r.over_limit_pct)
     return scores, steps
 
 
 def batched(agent) -> list[float | None]:
-    return [v for eps in evaluate_cases(agent, VALIDATION)["over_limit_pct"] for v in eps]
+    return [v for eps in evaluate_cases(agent, SUITE)["over_limit_pct"] for v in eps]
 
 
 def main() -> int:
@@ -50,7 +53,7 @@ def main() -> int:
     batched(agent)
     us = mem_step_us()
     cores = max_threads()
-    print(f"{agent.name}: {len(VALIDATION)} validation episodes, {steps} env steps of 50 Newmark steps")
+    print(f"{agent.name}: {len(SUITE)} episodes of {SUITE.key}, {steps} env steps of 50 Newmark steps")
     print(floor_line(steps, us, 1, "(one core)"))
     print(floor_line(steps, us, cores, f"({cores} cores)"))
     floors = {"one at a time": steps * 50 * us * 1e-6, "batched": steps * 50 * us * 1e-6 / cores}

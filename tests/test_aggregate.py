@@ -78,10 +78,10 @@ def test_an_agent_whose_every_score_failed_is_reported_as_failing_not_as_a_numbe
 
     m = np.full((3, 2), np.inf)
     assert _iqm_ci(m, 100, 0) == (np.inf, np.inf, np.inf)
-    row = {"agent": "slides", "runs": 3, "iqm_over_limit_pct": np.inf, "ci95": [np.inf, np.inf],
-           "worst_run_mean_pct": np.inf, "failed_fraction": 1.0}
+    row = {"agent": "slides", "runs": 3, "iqm_eta": 0.0, "ci95_eta": [0.0, 0.0], "iqm_over_limit_pct": np.inf,
+           "ci95": [np.inf, np.inf], "worst_run_mean_pct": np.inf, "failed_fraction": 1.0}
     line = format_table([row]).splitlines()[1]
-    assert "all fail" in line and "100%" in line
+    assert "all fail" in line and "100%" in line and " 0.000 " in line
 
 
 def test_the_bootstrap_is_deterministic():

@@ -82,6 +82,10 @@ def test_every_command_line_parses():
             from agents.protocol.suites import get_suite
 
             get_suite(benchmark_parser().parse_args(args[3:]).suite)
+        elif args[1:3] == ["-m", "agents.results"]:
+            from agents.results import build_parser as results_parser
+
+            results_parser().parse_args(args[3:])
         elif args[1:3] == ["-m", "agents.rl.normalization"]:
             assert "--trust" in args
         elif args[1].startswith("benchmarks/"):
@@ -96,7 +100,7 @@ def test_every_command_line_parses():
 
 def test_the_readme_tables_are_the_generated_ones():
     """The comparison table is comparison_table() of the committed evaluation (what `python evaluate.py` writes to
-    results/evaluate/comparison.md), and the aggregate block is the aggregate's own aggregate.txt, verbatim."""
+    results/evaluate/comparison.md); the benchmark's block is tested in test_results.py."""
     import json
 
     from agents.protocol.evaluation import comparison_table
@@ -105,4 +109,3 @@ def test_the_readme_tables_are_the_generated_ones():
     table = (ROOT / "docs" / "results" / "comparison.md").read_text()
     assert comparison_table(evaluation["rows"]) == table
     assert table.strip() in README
-    assert (ROOT / "docs" / "learning" / "aggregate.txt").read_text().strip() in README

@@ -101,13 +101,28 @@ def _iqm_ci(matrix: np.ndarray, reps: int, seed: int) -> tuple[float, float, flo
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
+def eta_matrix(runs: list[dict[str, Any]]) -> np.ndarray:
+    """(runs x scenarios) mean eta on the test scenarios (``test.json``'s ``eta``, or from its distances over the
+    limit for a file written before eta: ``100 / (100 + pct)``, 0 for a failed episode)."""
+    from .scores import eta_of_pct
+
+    return np.array([[float(np.mean(e)) for e in r["test"]["eta"]] if "eta" in r["test"] else
+                     [float(np.mean([eta_of_pct(v) for v in eps])) for eps in r["test"]["over_limit_pct"]]
+                     for r in runs])
+
+
 def aggregate(groups: dict[str, list[dict[str, Any]]], reps: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
-    """Per agent: IQM and 95 % CI of the distance over the limit on the test set, plus per-scenario medians."""
+    """Per agent: IQM and 95 % CI of eta and of the distance over the limit on the test set, plus per-scenario
+    medians (a single run's CI has no spread to resample: the benchmark's CI over episodes is the one to quote)."""
+    from .scores import iqm_ci
+
     rows = []
     for name, runs in groups.items():
         m, labels = score_matrix(runs)
         iqm, lo, hi = _iqm_ci(m, reps, seed)
-        rows.append({"agent": name, "runs": len(runs), "iqm_over_limit_pct": iqm, "ci95": [lo, hi],
+        e_iqm, e_lo, e_hi = iqm_ci(eta_matrix(runs), reps, seed)
+        rows.append({"agent": name, "runs": len(runs), "iqm_eta": e_iqm, "ci95_eta": [e_lo, e_hi],
+                     "iqm_over_limit_pct": iqm, "ci95": [lo, hi],
                      "failed_fraction": float(np.mean(~np.isfinite(m))),
                      "median_per_scenario": dict(zip(labels, np.median(m, axis=0).tolist())),
                      "worst_run_mean_pct": float(np.max(np.mean(m, axis=1)))})
@@ -173,11 +188,13 @@ def plot_curves(curve_data: dict[str, dict[str, list]], path: Path) -> Path:
 def format_table(rows: list[dict[str, Any]]) -> str:
     """The table; a failed score (a stop that slid or never ended) counts as far worse than any, and
     "failed" gives their share of runs x scenarios: above 25 % the IQM itself rests on failures."""
-    lines = [f"{'agent':<16} {'runs':>4} {'IQM over limit %':>17} {'95 % CI':>17} {'worst run %':>12} {'failed':>7}"]
+    lines = [f"{'agent':<16} {'runs':>4} {'IQM eta':>8} {'95 % CI':>16} {'IQM over limit %':>17} {'95 % CI':>17} "
+             f"{'worst run %':>12} {'failed':>7}"]
     for r in rows:
-        ci = "[{:+.2f}, {:+.2f}]".format(*r["ci95"]) if math.isfinite(r["ci95"][1]) else "-"
+        ci = "[{:+.2f}, {:+.2f}]".format(*r["ci95"]) if math.isfinite(r["ci95"][1]) and r["runs"] > 1 else "-"
         iqm = f"{r['iqm_over_limit_pct']:+.2f}" if math.isfinite(r["iqm_over_limit_pct"]) else "all fail"
-        lines.append(f"{r['agent']:<16} {r['runs']:>4} {iqm:>17} {ci:>17} "
+        eci = "[{:.3f}, {:.3f}]".format(*r["ci95_eta"]) if math.isfinite(r["ci95_eta"][0]) else "-"
+        lines.append(f"{r['agent']:<16} {r['runs']:>4} {r['iqm_eta']:>8.3f} {eci:>16} {iqm:>17} {ci:>17} "
                      f"{r['worst_run_mean_pct']:>+12.2f} {100 * r.get('failed_fraction', 0.0):>6.0f}%")
     return "\n".join(lines)
 

@@ -21,6 +21,8 @@ from brake_env.env_config import EnvConfig
 from brake_env.limits import PeakAdhesionBatch, adhesion_limit
 from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
 
+from .scores import episode_eta, failed
+
 __all__ = ["EpisodeResult", "EpisodeMeter", "run_episode", "run_episodes", "env_config_for", "evaluate_case",
            "evaluate_cases_batched", "summarise", "format_table", "comparison_table", "TABLE_COLUMNS"]
 
@@ -42,6 +44,7 @@ class EpisodeResult:
     over_limit_pct: float | None
     episode_return: float
     lock_time_s: list[float | None]
+    eta: float = math.nan                   # adhesion utilisation: limit / distance, 0 when failed (scores.py)
     series: dict[str, list] = field(default_factory=dict)
 
     def row(self) -> dict[str, Any]:
@@ -101,7 +104,7 @@ class EpisodeMeter:
         limit = adhesion_limit(scenario).braking_distance_m
         dist = summary["braking_distance_m"]
         avail = self.avail[i]
-        return EpisodeResult(
+        result = EpisodeResult(
             agent=agent_name, scenario=summary["scenario"], seed=seed,
             stopped=summary["stopped"], braking_distance_m=dist, braking_time_s=summary["braking_time_s"],
             locked_duration_s=summary["locked_duration_s"],
@@ -110,6 +113,8 @@ class EpisodeMeter:
             daf_leading=summary["daf"][0], daf_trailing=summary["daf"][3], limit_distance_m=limit,
             over_limit_pct=(100.0 * (dist / limit - 1.0)) if dist else None, episode_return=float(episode_return),
             lock_time_s=summary["lock_time_s"], series=self.series[i])
+        result.eta = episode_eta(result)
+        return result
 
 
 _METER_KEYS = ("speed_mps", "creep", "contact_force_n", "travel_m", "adhesion_force_n", "time_s", "wheel_speed_rad_s")
@@ -258,6 +263,7 @@ TABLE_COLUMNS = (
     ("DAF lead", "daf_leading", "{:.2f}"),
     ("DAF trail", "daf_trailing", "{:.2f}"),
     ("over limit %", "over_limit_pct", "{:+.1f}"),
+    ("eta", "eta", "{:.3f}"),
 )
 
 
@@ -279,7 +285,8 @@ def summarise(results: list[EpisodeResult]) -> list[dict[str, Any]]:
             "max_creep": float(np.max([r.max_creep for r in rs])),
             "adhesion_utilisation": mean("adhesion_utilisation"), "daf_leading": mean("daf_leading"),
             "daf_trailing": mean("daf_trailing"), "limit_distance_m": mean("limit_distance_m"),
-            "over_limit_pct": mean("over_limit_pct"), "episode_return": mean("episode_return"),
+            "over_limit_pct": mean("over_limit_pct"), "eta": float(np.mean([r.eta for r in rs])),
+            "failed": int(sum(failed(r) for r in rs)), "episode_return": mean("episode_return"),
         })
     return rows
 
@@ -305,14 +312,21 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
     for sc in scenarios:
         limit = next(by[(sc, a)]["limit_distance_m"] for a in agents if (sc, a) in by)
         lines.append(f"| {sc} | " + " | ".join(cell(by.get((sc, a))) for a in agents) + f" | {limit:.1f} |")
-    means = {}
+    means, etas, fails = {}, {}, {}
     for a in agents:
-        vals = [by[(sc, a)]["over_limit_pct"] for sc in scenarios if (sc, a) in by]
+        mine = [by[(sc, a)] for sc in scenarios if (sc, a) in by]
+        vals = [r["over_limit_pct"] for r in mine]
         means[a] = None if any(v is None for v in vals) else float(np.mean(vals))
-    order = sorted(agents, key=lambda a: np.inf if means[a] is None else means[a])
-    lines += ["", "Mean distance over the adhesion limit across the scenarios:", "",
-              "| " + " | ".join(order) + " |", "|---" * len(order) + "|",
-              "| " + " | ".join("-" if means[a] is None else f"{means[a]:+.1f} %" for a in order) + " |"]
+        etas[a] = float(np.mean([r["eta"] for r in mine]))
+        fails[a] = f"{sum(r['failed'] for r in mine)} / {sum(r['episodes'] for r in mine)}"
+    order = sorted(agents, key=lambda a: -etas[a])
+    lines += ["", "Across the scenarios (each scenario's mean, then their mean): eta (adhesion-limited distance / "
+              "distance; 0 for a stop that slid or did not end), the distance over the adhesion limit, and the "
+              "failed episodes:", "",
+              "| | " + " | ".join(order) + " |", "|---" * (len(order) + 1) + "|",
+              "| eta | " + " | ".join(f"{etas[a]:.3f}" for a in order) + " |",
+              "| over the limit | " + " | ".join("-" if means[a] is None else f"{means[a]:+.1f} %" for a in order) + " |",
+              "| failed | " + " | ".join(fails[a] for a in order) + " |"]
     return "\n".join(lines) + "\n"
 
 

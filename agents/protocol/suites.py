@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["ENV_ID", "Case", "Suite", "SUITES", "LATEST", "get_suite", "suite_names", "SUITE_SEED_FLOOR",
-           "TRAINING_SEED_LIMIT", "EVAL_ENV_SEED_OFFSET", "VALIDATION", "TEST"]
+           "TRAINING_SEED_LIMIT", "EVAL_ENV_SEED_OFFSET"]
 
 ENV_ID = "HSBrake-v0"
 SUITE_SEED_FLOOR = 10**9
@@ -159,12 +159,3 @@ def get_suite(name: str) -> Suite:
     if key not in SUITES:
         raise ValueError(f"suite = {name!r}: unknown; use one of {', '.join(suite_names())}")
     return SUITES[key]
-
-
-def _as_protocol_cases(suite: Suite) -> list[dict[str, Any]]:
-    return [{**c.env, "seed": c.seed} for c in suite.cases]
-
-
-# the retired sets as the protocol's code read them before suites had versions
-VALIDATION = _as_protocol_cases(SUITES["validation@1"])
-TEST = _as_protocol_cases(SUITES["test@1"])

@@ -1,0 +1,99 @@
+"""The results page: the aggregate on synthetic reports against hand computations, regenerated identically, and
+the committed page and the README's results block equal to what the command makes of the committed data."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agents.results import DATA, PAGE, load_entries, readme_table, render_page, summarise, write_page
+
+ROOT = Path(__file__).resolve().parents[1]
+GROUPS = ["50 m/s dry", "70 m/s wet"]
+
+
+def _report(suite, agents):
+    """A benchmark report of ``agents`` ({name: [[eta of each episode] per group]})."""
+    rows = []
+    for name, per_group in agents.items():
+        episodes = [{"group": g, "seed": 7, "eta": eta, "failed": eta == 0.0, "slid": eta == 0.0, "stopped": True,
+                     "braking_distance_m": 1000.0 / eta if eta else 2000.0, "limit_distance_m": 1000.0,
+                     "over_limit_pct": None if eta == 0.0 else 100.0 * (1.0 / eta - 1.0)}
+                    for g, etas in zip(GROUPS, per_group) for eta in etas]
+        rows.append({"agent": name, "means": f"{name}: synthetic", "episodes": episodes})
+    return {"suite": suite, "fingerprint": "abc", "env_id": "HSBrake-v0", "episodes": 6, "wall_s": 1.0,
+            "agents": rows}
+
+
+def _data(tmp_path):
+    data = tmp_path / "benchmark"
+    (data / "baselines").mkdir(parents=True)
+    (data / "baselines" / "test@2.json").write_text(json.dumps(_report("test@2", {
+        "slip-pi": [[0.90, 0.92, 0.94], [0.90, 0.91, 0.92]],
+        "creep-oracle": [[0.96, 0.97, 0.98], [0.95, 0.96, 0.97]]})))
+    recipe = data / "toy"
+    recipe.mkdir()
+    (recipe / "entry.yml").write_text(yaml.safe_dump({"name": "toy", "recipe": "toy 1.0", "seeds": "100-102",
+                                                      "development": False}))
+    seeds = {}
+    for k, level in enumerate((0.97, 0.98, 0.99)):
+        run = tmp_path / "runs" / f"seed_{k}"
+        (run / "eval").mkdir(parents=True)
+        (run / "eval" / "validation.json").write_text(json.dumps(
+            {"timesteps": [100, 200], "over_limit_pct": [[10.0, 12.0], [3.0, 2.0]],
+             "eta": [[0.9, 0.89], [level, level]]}))
+        seeds[str(run)] = [[level, level, 0.0 if k == 0 else level], [level] * 3]
+    (recipe / "test@2.json").write_text(json.dumps(_report("test@2", seeds)))
+    return data
+
+
+def test_the_aggregate_on_synthetic_reports_against_hand_computations(tmp_path):
+    entries, suites = load_entries(_data(tmp_path))
+    assert [e.name for e in entries] == ["slip-pi", "creep-oracle", "toy"]
+    rows = {r["entry"]: r for r in summarise(entries, suites, reps=300)["test@2"]["rows"]}
+    # slip-pi's six episodes: the IQM is the 25 % trimmed mean
+    from scipy.stats import trim_mean
+
+    etas = np.array([0.90, 0.92, 0.94, 0.90, 0.91, 0.92])
+
+    assert rows["slip-pi"]["iqm_eta"] == pytest.approx(trim_mean(etas, 0.25))
+    assert rows["slip-pi"]["failure_rate"] == 0.0 and rows["slip-pi"]["runs"] == 1
+    lo, hi = rows["slip-pi"]["ci95"]
+    assert lo < rows["slip-pi"]["iqm_eta"] < hi                    # a CI over episodes, never zero-width
+    toy = rows["toy"]
+    # seeds x groups of per-seed means: seed 0 (0.97, 0.97, 0) -> 0.6467 on the dry group
+    m = np.array([[(0.97 + 0.97) / 3, 0.97], [0.98, 0.98], [0.99, 0.99]])
+    assert toy["iqm_eta"] == pytest.approx(trim_mean(m.ravel(), 0.25))
+    assert toy["failure_rate"] == pytest.approx(1 / 18) and toy["runs"] == 3
+    assert toy["worst_run_eta"] == pytest.approx(np.mean([0.97, 0.97, 0.0, 0.97, 0.97, 0.97]))
+    assert toy["improvement"]["slip-pi"][0] > 0.9 and 0.5 < toy["improvement"]["creep-oracle"][0] < 1.0
+    assert rows["creep-oracle"]["improvement"]["slip-pi"][0] == 1.0
+
+
+def test_the_page_is_regenerated_identically(tmp_path):
+    data = _data(tmp_path)
+    page = tmp_path / "docs" / "results.md"
+    first = write_page(data, page, reps=300)
+    text = page.read_text()
+    assert (page.parent / "results" / "performance_profile_test-2.png").exists()
+    assert (page.parent / "results" / "learning_curves.png").exists()
+    assert "| toy | 3 |" in text and "Suite `test@2`" in text and "toy 1.0; seeds 100-102" in text
+    second = write_page(data, page, reps=300)
+    assert page.read_text() == text and json.dumps(first, default=str) == json.dumps(second, default=str)
+    (data / "toy" / "entry.yml").unlink()
+    with pytest.raises(ValueError, match="need an entry.yml"):
+        load_entries(data)
+
+
+def test_the_committed_page_and_the_readme_come_from_the_committed_reports():
+    entries, suites = load_entries(DATA)
+    summary = summarise(entries, suites)
+    from agents.results import _order_rows
+
+    _order_rows(summary, entries)
+    assert PAGE.read_text() == render_page(entries, summary)
+    assert readme_table(summary).strip() in (ROOT / "README.md").read_text()
