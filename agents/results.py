@@ -229,7 +229,8 @@ def _order_rows(summary: dict[str, Any], entries: list[Entry]) -> None:
         s["rows"].sort(key=lambda r: order[r["entry"]])
 
 
-def _plot_profile(summary: dict[str, Any], key: str, path: Path) -> Path:
+def _plot_bands(series: dict[str, tuple[list, list, list, list]], xlabel: str, ylabel: str, path: Path) -> Path:
+    """One line per name with its CI band ((x, y, low, high) each), written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -238,17 +239,24 @@ def _plot_profile(summary: dict[str, Any], key: str, path: Path) -> Path:
     from brake_env.atomic_io import atomic_output
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    for name, prof in summary[key]["profile"].items():
-        ax.plot(prof["tau"], prof["fraction"], label=name)
-        ax.fill_between(prof["tau"], prof["ci_low"], prof["ci_high"], alpha=0.2)
-    ax.set_xlabel("eta (adhesion-limited distance / distance)")
-    ax.set_ylabel(f"fraction of episodes with eta > tau\n(suite {key})")
+    for name, (x, y, lo, hi) in series.items():
+        ax.plot(x, y, label=name)
+        if all(math.isfinite(v) for v in lo):
+            ax.fill_between(x, lo, hi, alpha=0.2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=7)
     fig.tight_layout()
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
     plt.close(fig)
     return path
+
+
+def _plot_profile(summary: dict[str, Any], key: str, path: Path) -> Path:
+    series = {name: (p["tau"], p["fraction"], p["ci_low"], p["ci_high"]) for name, p in summary[key]["profile"].items()}
+    return _plot_bands(series, "eta (adhesion-limited distance / distance)",
+                       f"fraction of episodes with eta > tau\n(suite {key})", path)
 
 
 def _curves(entries: list[Entry], reps: int) -> dict[str, dict[str, list[float]]]:
@@ -278,26 +286,8 @@ def _curves(entries: list[Entry], reps: int) -> dict[str, dict[str, list[float]]
 
 
 def _plot_curves(curves: dict[str, dict[str, list[float]]], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from brake_env.atomic_io import atomic_output
-
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for name, c in curves.items():
-        ax.plot(c["timesteps"], c["iqm"], label=name)
-        if all(math.isfinite(x) for x in c["ci_low"]):
-            ax.fill_between(c["timesteps"], c["ci_low"], c["ci_high"], alpha=0.2)
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("validation eta (IQM over seeds)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    series = {name: (c["timesteps"], c["iqm"], c["ci_low"], c["ci_high"]) for name, c in curves.items()}
+    return _plot_bands(series, "env steps", "validation eta (IQM over seeds)", path)
 
 
 def write_page(data: Path = DATA, page: Path = PAGE, reps: int = BOOTSTRAP_REPS, figures: bool = True) -> dict[str, Any]:

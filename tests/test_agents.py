@@ -491,7 +491,8 @@ def test_the_manifest_names_each_agents_best_validation_seed_and_its_chosen_chec
 def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
     """The committed run folders are the recipe of agents/rl/hyperparams.yml, key for key (the README's training
     command retrains them), the seeds of one agent share one budget, and each keeps only what a reader needs:
-    config, a portable command, a commit, the validation curve, the test score and the chosen checkpoint."""
+    config, a portable command, a commit, the validation curve and the chosen checkpoint (and the test score of a
+    recipe scored on test@1, before the suites' reports held it)."""
     from agents.registry import shipped_agents
 
     entry = shipped_agents()[name]
@@ -508,8 +509,8 @@ def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
         best = json.loads((run / "eval" / "validation.json").read_text())["best"]["model"]
         norm = best.replace("model_", "model_vecnormalize_").replace(".zip", ".json")
         files = {str(f.relative_to(run)) for f in run.rglob("*") if f.is_file()}
-        assert files == {"config.yml", "command.txt", "commit.txt", "test.json", "eval/validation.json",
-                         f"eval/{best}", f"eval/{norm}"}
+        needed = {"config.yml", "command.txt", "commit.txt", "eval/validation.json", f"eval/{best}", f"eval/{norm}"}
+        assert needed <= files <= needed | {"test.json"}
 
 
 def test_shipped_artefacts_stay_small():
