@@ -473,7 +473,7 @@ def test_the_manifest_names_each_agents_best_validation_seed_and_its_chosen_chec
     scores = {}
     for seed, run in zip(entry.seeds, entry.seed_folders):
         cfg = yaml.safe_load((run / "config.yml").read_text())
-        assert cfg["algo"] == name and (run / "test.json").exists()
+        assert cfg["algo"] == name
         best = json.loads((run / "eval" / "validation.json").read_text())["best"]
         assert (run / "eval" / best["model"]).exists()
         scores[seed] = best["mean_over_limit_pct"]

@@ -1,11 +1,14 @@
 # The shipped learned agents: for each name, its recipe, every seed trained with it (run folders under
-# agents/policies/), the seed the name loads (the best on the protocol's validation set; the test set plays no
-# part in the choice) and that seed's validation-chosen checkpoint. agents.registry reads this file.
+# agents/policies/), the seed the name loads (the best on the recipe's validation suite; the test suites play no
+# part in the choice) and that seed's validation-chosen checkpoint. agents.registry reads this file. learned's
+# seeds are its fresh block (docs/benchmark.md); learned/seed_0-4 are version 0.5's development seeds, kept for
+# the figures docs/learning/aggregate.txt quotes.
 learned:
-  recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.5"
-  seeds: [learned/seed_0, learned/seed_1, learned/seed_2, learned/seed_3, learned/seed_4]
-  shipped: learned/seed_0
-  checkpoint: eval/model_87584_steps.zip
+  recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.6"
+  seeds: [learned/seed_100, learned/seed_101, learned/seed_102, learned/seed_103, learned/seed_104, learned/seed_105,
+          learned/seed_106, learned/seed_107, learned/seed_108, learned/seed_109]
+  shipped: learned/seed_101
+  checkpoint: eval/model_100096_steps.zip
 ppo:
   recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.0"
   seeds: [ppo/seed_0, ppo/seed_1, ppo/seed_2]
