@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .base import Agent
-from .protocol.scores import BOOTSTRAP_REPS, episode_eta, failed, group_matrix, iqm_ci
+from .protocol.scores import BOOTSTRAP_REPS, failed, group_matrix, iqm, iqm_ci, slid
 from .protocol.suites import Suite, get_suite, suite_names
 
 __all__ = ["OutsidePolicy", "load_outside_policy", "resolve_agent", "benchmark", "format_table", "main"]
@@ -150,10 +150,11 @@ def benchmark(agents: list[str | Any], suite: str | Suite = "test", reps: int = 
 def _agent_row(r: Resolved, suite: Suite, results: list, reps: int) -> dict[str, Any]:
     per_episode = []
     for case, res in zip(suite.cases, results):
-        per_episode.append({"group": case.group, "seed": case.seed, "eta": episode_eta(res), "failed": failed(res),
-                            "slid": any(t is not None for t in res.lock_time_s), "stopped": res.stopped,
+        fail = failed(res)
+        per_episode.append({"group": case.group, "seed": case.seed, "eta": res.eta, "failed": fail,
+                            "slid": slid(res), "stopped": res.stopped,
                             "braking_distance_m": res.braking_distance_m, "limit_distance_m": res.limit_distance_m,
-                            "over_limit_pct": None if failed(res) else res.over_limit_pct})
+                            "over_limit_pct": None if fail else res.over_limit_pct})
     groups = suite.groups
     eta_by_group = [[e["eta"] for e in per_episode if e["group"] == g] for g in groups]
     m = group_matrix(eta_by_group)
@@ -163,15 +164,9 @@ def _agent_row(r: Resolved, suite: Suite, results: list, reps: int) -> dict[str,
     return {"agent": r.spec, "means": r.means, "iqm_eta": point, "ci95_eta": [lo, hi],
             "mean_eta": float(np.mean(m)), "worst_eta": float(np.min(m)),
             "failure_rate": float(np.mean([e["failed"] for e in per_episode])),
-            "iqm_over_limit_pct": (float(_iqm_list(clean)) if clean else None),
+            "iqm_over_limit_pct": iqm(np.asarray(clean)[:, None]) if clean else None,
             "group_mean_eta": dict(zip(groups, [float(np.mean(g)) for g in eta_by_group])),
             "episodes": per_episode}
-
-
-def _iqm_list(values: list[float]) -> float:
-    from .protocol.scores import iqm
-
-    return iqm(np.asarray(values)[:, None])
 
 
 def format_table(report: dict[str, Any]) -> str:

@@ -83,21 +83,16 @@ def score_matrix(runs: list[dict[str, Any]]) -> tuple[np.ndarray, list[str]]:
 
 
 def _iqm_ci(matrix: np.ndarray, reps: int, seed: int) -> tuple[float, float, float]:
-    from rliable import library as rly
     from rliable import metrics
+
+    from .scores import _bootstrap
 
     ok = matrix[np.isfinite(matrix)]
     if not ok.size:                          # every score failed: nothing to estimate
         return math.inf, math.inf, math.inf
     big = 10.0 * float(np.max(np.abs(ok))) + 100.0                           # a failed stop: far worse than any
     finite = np.where(np.isfinite(matrix), matrix, big)
-    import warnings
-
-    with warnings.catch_warnings():          # arch's notice about its future default generator
-        warnings.simplefilter("ignore", FutureWarning)
-        np.random.seed(seed)                 # arch draws from the global generator despite random_state
-        point, interval = rly.get_interval_estimates({"x": finite}, lambda x: np.array([metrics.aggregate_iqm(x)]),
-                                                     reps=reps, random_state=np.random.RandomState(seed))
+    point, interval = _bootstrap({"x": finite}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps, seed)
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 

@@ -20,15 +20,20 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["failed", "episode_eta", "eta_of_pct", "group_matrix", "iqm", "iqm_ci", "probability_of_improvement",
+__all__ = ["slid", "failed", "episode_eta", "eta_of_pct", "group_matrix", "iqm", "iqm_ci", "probability_of_improvement",
            "performance_profile", "BOOTSTRAP_REPS"]
 
 BOOTSTRAP_REPS = 2000
 
 
+def slid(result: Any) -> bool:
+    """Whether a wheel of an episode slid (the env's definition: a lock time was recorded)."""
+    return any(t is not None for t in result.lock_time_s)
+
+
 def failed(result: Any) -> bool:
     """Whether an episode (an :class:`~agents.protocol.evaluation.EpisodeResult`) failed: no stop, or a wheel slid."""
-    return (not result.stopped) or result.braking_distance_m is None or any(t is not None for t in result.lock_time_s)
+    return (not result.stopped) or result.braking_distance_m is None or slid(result)
 
 
 def episode_eta(result: Any) -> float:

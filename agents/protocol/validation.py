@@ -40,7 +40,7 @@ def evaluate_cases(agent, cases, env_id: str | None = None) -> dict[str, Any]:
     adhesion limit (%, None for a failed episode), the adhesion utilisations eta (0 for a failed one) and
     which episodes slid."""
     from .evaluation import env_config_for, run_episodes
-    from .scores import episode_eta, failed
+    from .scores import failed, slid
 
     if isinstance(cases, Suite):
         env_id, cases = env_id or cases.env_id, list(cases.cases)
@@ -49,10 +49,9 @@ def evaluate_cases(agent, cases, env_id: str | None = None) -> dict[str, Any]:
     results = run_episodes(episodes, record_every=10**9, measure=False)
     out: dict[str, dict[str, list]] = {"over_limit_pct": {}, "eta": {}, "slid": {}}
     for case, r in zip(cases, results):
-        sliding = any(t is not None for t in r.lock_time_s)
         out["over_limit_pct"].setdefault(case.group, []).append(None if failed(r) else r.over_limit_pct)
-        out["eta"].setdefault(case.group, []).append(episode_eta(r))
-        out["slid"].setdefault(case.group, []).append(sliding)
+        out["eta"].setdefault(case.group, []).append(r.eta)         # computed once, by the meter
+        out["slid"].setdefault(case.group, []).append(slid(r))
     return {"scenarios": list(out["eta"]), **{k: list(v.values()) for k, v in out.items()}}
 
 
