@@ -42,7 +42,8 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # version 1.0: PPO on the four torques from the reward alone; a linear actor and a 256 x 256 critic
+    # version 1.1: PPO on the four torques from the reward alone; a linear actor and a 256 x 256 critic, trained
+    # on the braking time; 1 M steps, its checkpoint chosen on validation@2
     action: torque
     features: creep
     creep_saturation: 0.02
@@ -69,14 +70,14 @@ HSBrake-v0:
     sde_sample_freq: 10
     policy_kwargs: {net_arch: {pi: [], vf: [256, 256]}, log_std_init: -2.0, activation_fn: tanh}
     initial_action: -0.3
-    shaping: {deceleration_mps2: 2.5}
-    protocol: {eval_freq: 50000, restore_rng: true}
+    shaping: {deceleration_mps2: 2.5, objective: time}
+    protocol: {eval_freq: 50000, restore_rng: true, suite: validation@2}
     eval_freq: 1000000000
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # version 1.2: SAC on the four torques from the reward alone; decisions every 100 ms, trained on the
-    # braking time, 8 gradient steps per 16 decisions
+    # version 1.3: SAC on the four torques from the reward alone; decisions every 100 ms, trained on the
+    # braking time, 8 gradient steps per 16 decisions; 200 k decisions, its checkpoint chosen on validation@2
     action: torque
     features: creep
     creep_saturation: 0.02
@@ -109,7 +110,7 @@ HSBrake-v0:
     initial_action: -0.5
     shaping: {deceleration_mps2: 2.5, objective: time}
     terminate_on_lock: 0.3
-    protocol: {eval_freq: 50000, restore_rng: true}
+    protocol: {eval_freq: 50000, restore_rng: true, suite: validation@2}
     eval_freq: 1000000000
     n_eval_episodes: 1
     checkpoint_freq: 50000
