@@ -6,7 +6,7 @@ Public API: :func:`simulate_braking`, :func:`simulate_moving_loads`, :class:`Sim
 
 from .options import build_scenario, option_names
 from .params import (
-    DRY, LOW, WET, AdhesionParams, ContactParams, Irregularity, NumericsParams, RailCondition, Scenario,
+    DRY, LOW, VERY_LOW, WET, AdhesionParams, ContactParams, Irregularity, NumericsParams, RailCondition, Scenario,
     TrackParams, TrainParams,
 )
 from .moving_loads import MovingLoadResult, simulate_moving_loads
@@ -19,7 +19,7 @@ __version__ = "0.2.0"
 __all__ = [
     "AdhesionParams", "BrakingResult", "MovingLoadResult", "simulate_moving_loads", "ContactParams", "DRY", "Irregularity", "LOW", "NumericsParams",
     "RailCondition", "Scenario", "SimulationDivergedError", "SimulationError", "Simulator", "TrackParams",
-    "TrainParams", "WET", "build_scenario", "option_names", "simulate_braking", "validate_torques",
+    "TrainParams", "VERY_LOW", "WET", "build_scenario", "option_names", "simulate_braking", "validate_torques",
 ]
 
 
@@ -41,8 +41,20 @@ def _register() -> None:
         if env_id not in registry:
             register(id=env_id, entry_point="brake_env.env:HSBrakeEnv", kwargs=kwargs,
                      vector_entry_point="brake_env.vector_env:HSBrakeVectorEnv")
+    wsp_specs = {
+        # wheel-slide protection with a train's sensors and valves: 70 m/s on the low-adhesion rail
+        "HSBrakeWSP-v0": {},
+        # 50-90 m/s; dry, low, very low adhesion or a sudden change between them; random irregularity
+        "HSBrakeWSPRandom-v0": {"initial_speed_mps": (50.0, 90.0), "rail": ("dry", "low", "very_low", "change"),
+                                "change_rails": (("dry", "low"), ("low", "dry"), ("dry", "very_low")),
+                                "irregularity": "random"},
+    }
+    for env_id, kwargs in wsp_specs.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="brake_env.wsp_env:HSBrakeWSPEnv", kwargs=kwargs,
+                     vector_entry_point="brake_env.wsp_env:HSBrakeWSPVectorEnv")
 
 
 _register()
 
-from . import batch_simulator, env, vector_env  # noqa: E402,F401  (brake_env.env.HSBrakeEnv etc. after `import brake_env`)
+from . import batch_simulator, env, vector_env, wsp_env  # noqa: E402,F401  (brake_env.env.HSBrakeEnv etc. after `import brake_env`)

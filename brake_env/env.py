@@ -171,7 +171,8 @@ class HSBrakeEnv(gym.Env):
       tests of EN 15595), ``"change"`` (dry, then wet from a point drawn uniformly in ``wet_start_m`` ahead
       of the train's centre at brake application, up to ``wet_length_m`` long or to the end: the sudden loss
       of adhesion of the EN 15595 WSP tests; ``change_rails`` (default ``("dry", "wet")``) names the rails
-      before and after, e.g. ``("wet", "dry")`` or ``("dry", "low")``), a sequence of these (one drawn
+      before and after, e.g. ``("wet", "dry")`` or ``("dry", "low")``, or a sequence of such pairs, one drawn
+      per episode), ``"very_low"`` (peak adhesion 0.046-0.056), a sequence of these (one drawn
       per episode), an ``AdhesionParams`` or a ``RailCondition``;
     - ``irregularity``: ``"sinusoid"`` (the paper's 1.5 mm, 3 m), ``"random"`` (German high-speed
       spectrum, ``irregularity_level`` "low" or "high", a new profile every episode), ``"smooth"``, a
@@ -232,6 +233,7 @@ class HSBrakeEnv(gym.Env):
         sc, ob, rw, ac = self.config.scenario, self.config.observation, self.config.reward, self.config.actuator
         self._speed_range, self._rail_spec, self._irr_spec = sc.speed_range_mps, sc.rail, sc.irregularity
         self.wet_start_m, self.wet_length_m, self.change_rails = sc.wet_start_m, sc.wet_length_m, sc.change_rails
+        self._change_pairs = (sc.change_rails,) if isinstance(sc.change_rails[0], str) else sc.change_rails
         self.irregularity_level, self.track, self.max_episode_s = sc.irregularity_level, sc.track, sc.max_episode_s
         self.slide_start_probability, self.slide_start_creep = sc.slide_start_probability, sc.slide_start_creep
         self.observe_train_speed, self.sensor_noise = ob.observe_train_speed, ob.sensor_noise
@@ -301,7 +303,7 @@ class HSBrakeEnv(gym.Env):
             return spec
         choice = spec[0]
         if choice == "change":
-            return RailCondition.change(*self.change_rails, self.wet_start_m[0])
+            return RailCondition.change(*self._change_pairs[0], self.wet_start_m[0])
         return as_adhesion(choice)
 
     def _fixed_irregularity(self) -> Irregularity:
@@ -347,7 +349,10 @@ class HSBrakeEnv(gym.Env):
         if choice == "change":
             start = float(rng.uniform(*self.wet_start_m))
             until = None if self.wet_length_m is None else start + self.wet_length_m
-            return RailCondition.change(*self.change_rails, start, until), "change", start
+            pairs = self._change_pairs       # one pair draws nothing more, so its episodes are as before
+            before, after = pairs[int(rng.integers(len(pairs)))] if len(pairs) > 1 else pairs[0]
+            label = "change" if len(pairs) == 1 else f"{before}->{after}"
+            return RailCondition.change(before, after, start, until), label, start
         return as_adhesion(choice), choice, None
 
     def _draw_irregularity(self, spec: Any, rng: np.random.Generator) -> tuple[Irregularity, str]:
@@ -390,6 +395,7 @@ class HSBrakeEnv(gym.Env):
                          "irregularity": irr_label}
         if self._renderer is not None:
             self._renderer.reset()
+        self._reset_devices()
         obs = self._observation()
         info = self._info({name: 0.0 for name in self._term_names})
         info["scenario"] = dict(self._episode)
@@ -426,6 +432,33 @@ class HSBrakeEnv(gym.Env):
         a *= 0.5 * self.max_torque_nm
         return a
 
+    # Hooks of the step a variant with other sensing or actuation (brake_env.wsp_env) overrides.
+    def _reset_devices(self) -> None:
+        """At reset, before the first observation: the env's own sensors and actuators (none here)."""
+
+    @property
+    def draws_during_episode(self) -> bool:
+        """Whether a step draws from ``np_random`` (the sensor noise): the vector env then cannot predict the
+        next episode's scenario from a copy of it."""
+        return self.sensor_noise > 0.0
+
+    def _step_commands(self, action: Any) -> np.ndarray:
+        """One env's action -> the commanded torques (N m) of the coming interval."""
+        return self.action_to_torque(action)
+
+    def _batch_commands(self, envs: Sequence["HSBrakeEnv"], actions: Any, rows: np.ndarray) -> np.ndarray:
+        """The actions (B, 4) of ``envs`` (the vector env's envs ``rows``) -> their commanded torques (B, 4); a bad
+        row raises ValueError naming its env."""
+        try:
+            return self.action_to_torque(actions)
+        except ValueError as err:
+            bad = int(np.flatnonzero(~np.isfinite(np.asarray(actions, dtype=np.float64)).all(axis=1))[0])
+            raise ValueError(f"actions[{rows[bad]}] (env {rows[bad]}): {err}") from None
+
+    def _extra_terms(self, envs: Sequence["HSBrakeEnv"], wh: np.ndarray, sc: np.ndarray) -> dict[str, np.ndarray]:
+        """After the simulation of a step, before its observation: reward terms beyond HSBrake-v0's (none)."""
+        return {}
+
     def decode_observation(self, obs: Any) -> dict[str, np.ndarray]:
         """Observation(s) -> physical quantities in SI units (batch dimensions kept).
 
@@ -451,7 +484,7 @@ class HSBrakeEnv(gym.Env):
         if self._ended:
             raise RuntimeError("step() called on an episode that has ended (terminated, truncated, or never reset): "
                                "call reset() first")
-        command = self.action_to_torque(action)
+        command = self._step_commands(action)
         sim = self._sim
         before = self._measure(sim.wh[None], sim.sc[None])
         sim.advance_steps(command, self._steps_per_control)
@@ -508,6 +541,7 @@ class HSBrakeEnv(gym.Env):
             "shaping": np.zeros(len(envs)),
             "lock_termination": np.zeros(len(envs)),
         }
+        terms.update(self._extra_terms(envs, wh, sc))
         if w["torque_rate"]:
             last = np.array([e._last_command for e in envs])
             terms["torque_rate"] = -w["torque_rate"] * np.abs(commands - last).sum(axis=1) / self.max_torque_nm
@@ -542,7 +576,8 @@ class HSBrakeEnv(gym.Env):
                 extras[i] = {"braking": e.braking_summary()}
                 if locked_early[i]:
                     extras[i]["terminated_on_lock"] = True
-        return self._observations(envs, wh, sc), reward, terminated, truncated, self._infos(wh, sc, terms), extras
+        return (self._observations(envs, wh, sc), reward, terminated, truncated, self._infos(wh, sc, terms, envs),
+                extras)
 
     def _observations(self, envs: Sequence["HSBrakeEnv"], wh: np.ndarray, sc: np.ndarray) -> np.ndarray:
         """The observations (B, n_obs) of the class docstring, noise added per env, clipped to the bounds."""
@@ -564,9 +599,9 @@ class HSBrakeEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         return self._observations([self], self._sim.wh[None], self._sim.sc[None])[0]
 
-    @staticmethod
-    def _infos(wh: np.ndarray, sc: np.ndarray, terms: dict[str, np.ndarray]) -> dict[str, Any]:
-        """The per-step info of the class docstring, as arrays with a leading batch axis."""
+    def _infos(self, wh: np.ndarray, sc: np.ndarray, terms: dict[str, np.ndarray],
+               envs: Sequence["HSBrakeEnv"] | None = None) -> dict[str, Any]:
+        """The per-step info of the class docstring, as arrays with a leading batch axis (of ``envs``)."""
         return {
             "time_s": sc[:, S_T].copy(), "travel_m": sc[:, S_S].copy(), "speed_mps": np.maximum(sc[:, S_V], 0.0),
             "deceleration_mps2": -sc[:, S_A], "creep": wh[:, W_CREEP].copy(), "locked": wh[:, W_LOCKED] == 1.0,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -22,8 +22,8 @@ from .params import AdhesionParams, Irregularity, RailCondition
 __all__ = ["ScenarioConfig", "ObservationConfig", "RewardConfig", "ActuatorConfig", "EnvConfig", "RAIL_CHOICES",
            "ADHESION_PRESETS", "IRREGULARITY_CHOICES", "SHAPING_POTENTIALS", "check_speed", "check_rail", "check_irregularity"]
 
-RAIL_CHOICES = ("dry", "wet", "low", "change")
-ADHESION_PRESETS = ("dry", "wet", "low")
+RAIL_CHOICES = ("dry", "wet", "low", "very_low", "change")
+ADHESION_PRESETS = ("dry", "wet", "low", "very_low")
 IRREGULARITY_CHOICES = ("sinusoid", "random", "smooth")
 SHAPING_POTENTIALS = ("energy", "speed")
 
@@ -67,6 +67,25 @@ def check_irregularity(value: Any) -> Any:
     return _check_choices("irregularity", value, IRREGULARITY_CHOICES, (Irregularity,))
 
 
+def _check_change_rails(value: Any) -> Any:
+    """``change_rails``: one (before, after) pair of different presets, kept as a pair, or a sequence of such pairs
+    (one drawn per episode), kept as a tuple of pairs; else a ValueError."""
+    def pair(item: Any) -> tuple[str, str] | None:
+        if not isinstance(item, (list, tuple)) or len(item) != 2:
+            return None
+        a, b = item
+        ok = isinstance(a, str) and isinstance(b, str) and a in ADHESION_PRESETS and b in ADHESION_PRESETS and a != b
+        return (a, b) if ok else None
+
+    one = pair(value)
+    if one is not None:
+        return one
+    if isinstance(value, (list, tuple)) and value and all(pair(item) is not None for item in value):
+        return tuple(pair(item) for item in value)
+    raise ValueError(f"change_rails = {value!r}: must be two different rails of {ADHESION_PRESETS} (before, after), "
+                     "or a sequence of such pairs")
+
+
 def _range(name: str, value: Any, low_ok, text: str) -> tuple[float, float]:
     try:
         lo, hi = (float(x) for x in value)
@@ -105,7 +124,7 @@ class ScenarioConfig:
     rail: Any = "dry"                           # "dry" | "wet" | "low" | "change", a sequence of them, or an object
     wet_start_m: tuple[float, float] = (30.0, 300.0)
     wet_length_m: float | None = None
-    change_rails: tuple[str, str] = ("dry", "wet")  # what "change" turns from and to
+    change_rails: Any = ("dry", "wet")          # what "change" turns from and to, or a sequence of such pairs
     irregularity: Any = "sinusoid"              # "sinusoid" | "random" | "smooth", a sequence, or an Irregularity
     irregularity_level: str = "low"
     track: str = "mem"                          # "mem" | "rigid"
@@ -120,11 +139,7 @@ class ScenarioConfig:
                                 "(low, high) in m with 0 <= low <= high"))
         if self.wet_length_m is not None:
             _set(self, wet_length_m=_at_least("wet_length_m", self.wet_length_m, 0.0, closed=False))
-        pair = tuple(self.change_rails) if isinstance(self.change_rails, (list, tuple)) else ()
-        if len(pair) != 2 or any(r not in ADHESION_PRESETS for r in pair) or pair[0] == pair[1]:
-            raise ValueError(f"change_rails = {self.change_rails!r}: must be two different rails of {ADHESION_PRESETS} "
-                             "(before, after)")
-        _set(self, change_rails=pair)
+        _set(self, change_rails=_check_change_rails(self.change_rails))
         if self.irregularity_level not in ("low", "high"):
             raise ValueError(f"irregularity_level = {self.irregularity_level!r}: must be 'low' or 'high'")
         if self.track not in ("mem", "rigid"):
@@ -232,8 +247,10 @@ class EnvConfig:
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
     simulator_options: Mapping[str, Any] = field(default_factory=dict)
 
+    GROUPS: ClassVar[dict[str, type]] = _GROUPS          # the groups and their classes (a subclass may add one)
+
     def __post_init__(self) -> None:
-        for name, cls in _GROUPS.items():
+        for name, cls in self.GROUPS.items():
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name} = {getattr(self, name)!r}: must be a {cls.__name__}")
         if not isinstance(self.simulator_options, Mapping):
@@ -244,10 +261,10 @@ class EnvConfig:
                              f"as gymnasium.make(..., {owned[0]}=...)")
         _set(self, simulator_options=dict(self.simulator_options))     # a copy: the caller's dict may change
 
-    @staticmethod
-    def keywords() -> dict[str, str]:
+    @classmethod
+    def keywords(cls) -> dict[str, str]:
         """Every flat keyword the env takes -> the group that holds it."""
-        out = {f.name: group for group, cls in _GROUPS.items() for f in fields(cls)}
+        out = {f.name: group for group, kind in cls.GROUPS.items() for f in fields(kind)}
         out["simulator_options"] = "simulator_options"
         return out
 
@@ -264,7 +281,7 @@ class EnvConfig:
         if unknown:
             raise TypeError(f"HSBrakeEnv got unexpected keyword arguments {unknown}; allowed: {sorted(where)}")
         changes: dict[str, Any] = {}
-        for group in _GROUPS:
+        for group in self.GROUPS:
             mine = {k: v for k, v in kwargs.items() if where[k] == group}
             if mine:
                 changes[group] = dataclasses.replace(getattr(self, group), **mine)
@@ -274,6 +291,7 @@ class EnvConfig:
 
     def to_kwargs(self) -> dict[str, Any]:
         """The flat keywords that rebuild this config (``HSBrakeEnv(**config.to_kwargs())``)."""
-        out = {f.name: getattr(getattr(self, group), f.name) for group, cls in _GROUPS.items() for f in fields(cls)}
+        out = {f.name: getattr(getattr(self, group), f.name) for group, kind in self.GROUPS.items()
+               for f in fields(kind)}
         out["simulator_options"] = dict(self.simulator_options)
         return out

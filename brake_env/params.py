@@ -219,7 +219,9 @@ WET = AdhesionParams(kA=0.30, kS=0.10, mu0=0.30, A=0.40, B=0.20, name="wet")
 # contaminated rail of the low-adhesion WSP tests (EN 15595): Polach's wet curve shape with mu0 = 0.10, whose
 # peak adhesion is 0.072-0.092 between 90 and 5 m/s at the static load (docs/physics.md, "The low-adhesion rail")
 LOW = AdhesionParams(kA=0.30, kS=0.10, mu0=0.10, A=0.40, B=0.20, name="low")
-_PRESETS = {"dry": DRY, "wet": WET, "low": LOW}
+# the same shape at mu0 = 0.06: peak adhesion 0.046-0.056 between 90 and 5 m/s, the bottom of that band (docs/physics.md)
+VERY_LOW = AdhesionParams(kA=0.30, kS=0.10, mu0=0.06, A=0.40, B=0.20, name="very_low")
+_PRESETS = {"dry": DRY, "wet": WET, "low": LOW, "very_low": VERY_LOW}
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -179,6 +179,7 @@ class HSBrakeVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    env_class: type = HSBrakeEnv          # the env each of the N is (a variant's vector env names its own)
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, num_threads: int | None = None,
@@ -199,10 +200,10 @@ class HSBrakeVectorEnv(VectorEnv):
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.render_mode = render_mode
         if configs is None:
-            self.envs = [HSBrakeEnv(render_mode=render_mode if i == 0 else None, **env_kwargs)
+            self.envs = [self.env_class(render_mode=render_mode if i == 0 else None, **env_kwargs)
                          for i in range(self.num_envs)]
         else:
-            self.envs = [HSBrakeEnv(config, render_mode=render_mode if i == 0 else None)
+            self.envs = [self.env_class(config, render_mode=render_mode if i == 0 else None)
                          for i, config in enumerate(configs)]
         first = self.envs[0]
         if not isinstance(prewarm, (bool, np.bool_)):
@@ -211,7 +212,7 @@ class HSBrakeVectorEnv(VectorEnv):
         # nothing else draws from it during the episode, i.e. without sensor noise) and its 1 s run-in
         # advances in a shadow train of the batch, in parallel with the running envs, so that the
         # reset finds it done. A wrong prediction is only a cache miss: the reset runs in as usual.
-        self.prewarm = bool(prewarm) and first.sensor_noise == 0.0 and mode != AutoresetMode.DISABLED
+        self.prewarm = bool(prewarm) and not first.draws_during_episode and mode != AutoresetMode.DISABLED
         # the shadows also run the run-ins of an explicit reset() in parallel (exact with noise too)
         shadows = [Simulator(env.simulator.scenario) for env in self.envs]
         self.batch = BatchSimulator([env.simulator for env in self.envs] + shadows, num_threads=num_threads)
@@ -342,11 +343,8 @@ class HSBrakeVectorEnv(VectorEnv):
             raise ValueError(f"actions have shape {acts.shape}: must be ({n}, 4), one row of 4 wheel actions per env")
         lead = self.envs[0]
         all_run = len(run) == n
-        try:
-            commands_r = lead.action_to_torque(acts if all_run else acts[run])
-        except ValueError as err:
-            bad = int(np.flatnonzero(~np.isfinite(np.asarray(acts[run], dtype=np.float64)).all(axis=1))[0])
-            raise ValueError(f"actions[{run[bad]}] (env {run[bad]}): {err}") from None
+        envs = self.envs if all_run else [self.envs[i] for i in run]
+        commands_r = lead._batch_commands(envs, acts if all_run else acts[run], run)
         commands = self._commands
         commands[run] = commands_r
         state = self.batch.state
@@ -362,7 +360,6 @@ class HSBrakeVectorEnv(VectorEnv):
             self._shadow_left[running[n:]] -= self._steps_per_control
             for i in np.flatnonzero(running[n:] & (self._shadow_left < self._steps_per_control)):
                 self._finish_shadow(i)
-        envs = self.envs if all_run else [self.envs[i] for i in run]
         if not all_run:
             wh, sc = wh[run], sc[run]
             before = tuple(b[run] for b in before)

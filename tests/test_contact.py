@@ -112,3 +112,17 @@ def test_the_low_adhesion_rail_peaks_inside_the_en15595_band_at_every_speed():
     assert (LOW.kA, LOW.kS, LOW.A, LOW.B) == (WET.kA, WET.kS, WET.A, WET.B) and LOW.mu0 == 0.10
     for v in (5.0, 50.0, 90.0):
         assert peaks[v] < 0.5 * peak_adhesion_force(v, Q0, WET.as_row(), cg, Q0)[0] / Q0
+
+
+def test_the_very_low_adhesion_rail_peaks_near_005_at_every_speed():
+    """docs/physics.md, "The low-adhesion rail": ``very_low`` is the same shape at mu0 = 0.06, peak f/Q
+    0.046-0.056 from 90 to 5 m/s, 0.55-0.65 of the low rail's."""
+    from brake_env.limits import peak_adhesion_force
+    from brake_env.params import VERY_LOW
+
+    cg = creep_coefficient(Q0, ContactParams(), 0.46)
+    peaks = {v: peak_adhesion_force(v, Q0, VERY_LOW.as_row(), cg, Q0)[0] / Q0 for v in (5.0, 50.0, 90.0)}
+    assert peaks[5.0] == pytest.approx(0.056, abs=5e-4) and peaks[50.0] == pytest.approx(0.049, abs=5e-4)
+    assert peaks[90.0] == pytest.approx(0.046, abs=5e-4)
+    for v, p in peaks.items():
+        assert 0.55 < p / (peak_adhesion_force(v, Q0, LOW.as_row(), cg, Q0)[0] / Q0) < 0.65

@@ -1,0 +1,250 @@
+"""Wheel-slide protection with a train's own sensing, for HSBrakeWSP-v0 (docs/wsp.md): a speed estimator, the
+classic valve WSP, and slip-pi on the estimated speed.
+
+Each controller sees what the env observes (phonic-wheel speeds, the accelerometer, the cylinder pressures, its
+own last valve commands) and returns valve commands (0 vent, 1 hold, 2 fill per wheel), batched row by row as the
+torque controllers of :mod:`agents.baselines.controllers` are: a row's commands are the same whatever batch it
+comes in.
+
+- :class:`SpeedEstimator`: the train speed predicted from the accelerometer and corrected with the fastest wheel,
+  which, under braking, turns no faster than the train: quickly upwards, slowly downwards, and not at all when
+  the fastest wheel lies far below (every wheel sliding: the estimate coasts on the accelerometer until a wheel
+  recovers).
+- :class:`ClassicWSP`: the classic logic on that reference: per wheel the slip and the wheel's deceleration beyond
+  the train's; vent above the vent thresholds, hold above the hold thresholds or while the wheel spins back up,
+  else re-apply in pulses (fill, then hold). Its parameters are tuned by search (:mod:`agents.baselines.wsp_tuning`).
+- :class:`SlipPIValves`: slip-pi's creep PI loop on the estimated speed; its torque is a target pressure, reached
+  by the valves (fill below it, vent above it, hold within a band).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from ..base import Agent, bound_batch
+from .slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
+
+__all__ = ["SpeedEstimator", "ValveController", "ClassicWSPParams", "ClassicWSP", "SlipPIValves", "VENT", "HOLD",
+           "FILL"]
+
+VENT, HOLD, FILL = 0, 1, 2
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimatorParams:
+    """rise_s: the time constant with which the estimate follows a fastest wheel above it; fall_s: the long one
+    with which it follows a fastest wheel below it but within ``gate_fraction`` of the speed (a fastest wheel
+    further below is taken as sliding and not used); free_s: after this long with every brake released, the
+    wheels have spun up to the train's speed and the fastest is followed either way."""
+
+    rise_s: float = 0.05
+    fall_s: float = 3.0
+    gate_fraction: float = 0.01
+    free_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, hi in (("rise_s", 10.0), ("fall_s", 1000.0), ("gate_fraction", 1.0), ("free_s", 100.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 < value <= hi):
+                raise ValueError(f"{name} = {value!r} is outside the allowed range (0, {hi:g}]")
+
+
+class SpeedEstimator:
+    """The train speed from the wheels and the accelerometer, for a batch of rows: a complementary filter with
+    asymmetric gains (docs/wsp.md, "The speed estimate"). Each control step the estimate is predicted with the
+    measured deceleration (``v - a dt``) and corrected with the fastest wheel ``z``:
+
+    - with ``rise_s`` when ``z`` is above the prediction (a braked wheel turns no faster than the train, so the
+      estimate is low);
+    - with the long ``fall_s`` when ``z`` is below but within ``gate_fraction`` of the speed (its own creep, or
+      an estimate drifted high);
+    - not at all further below: every wheel is sliding, and the estimate coasts on the accelerometer, drifting
+      by its bias times the time;
+    - with ``rise_s`` either way once every brake has been released for ``free_s`` (the wheels roll at the
+      train's speed): an estimate drifted high cannot keep the brakes released for ever.
+
+    Started at the fastest wheel (every wheel rolls freely before the brake applies)."""
+
+    def __init__(self, params: EstimatorParams | None = None) -> None:
+        self.p = params or EstimatorParams()
+
+    @staticmethod
+    def initial_memory(n: int) -> dict[str, np.ndarray]:
+        return {"est_v": np.zeros(n), "est_free": np.zeros(n), "est_started": np.zeros(n, dtype=bool)}
+
+    def update(self, memory: dict[str, np.ndarray], wheel_mps: np.ndarray, decel_mps2: np.ndarray, dt: float,
+               released: np.ndarray | None = None) -> np.ndarray:
+        """The estimate (m/s, (n,)) after a control step: wheel speeds (m/s, (n, 4)), measured deceleration (n,),
+        which wheels have no brake torque (n, 4), if known."""
+        p = self.p
+        v, free, started = memory["est_v"], memory["est_free"], memory["est_started"]
+        z = wheel_mps.max(axis=1)
+        pred = np.where(started, v - decel_mps2 * dt, z)
+        rise, fall = -math.expm1(-dt / p.rise_s), -math.expm1(-dt / p.fall_s)
+        gain = np.where(z >= pred, rise, np.where(z > pred * (1.0 - p.gate_fraction), fall, 0.0))
+        if released is not None:
+            free[:] = np.where(released.all(axis=1), free + dt, 0.0)
+            gain = np.where(free >= p.free_s, rise, gain)
+        v[:] = np.maximum(pred + gain * (z - pred), 0.0)
+        started[:] = True
+        return v.copy()
+
+
+class ValveController(Agent):
+    """A rule-based controller of HSBrakeWSP-v0's valves: subclasses implement :meth:`valves` over a batch of decoded
+    observations (``env.decode_observation``) and :meth:`initial_memory`; ``predict`` returns int64 commands."""
+
+    def __init__(self) -> None:
+        self.env = None
+
+    def bind(self, env: Any) -> "ValveController":
+        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        if not hasattr(self.env, "_cyl_params"):
+            raise ValueError(f"{type(self).__name__} drives HSBrakeWSP-v0's valves; got {type(self.env).__name__}")
+        self.dt = self.env.control_interval_s
+        self.rw = self.env.wheel_radius_m
+        self.cylinder = self.env._cyl_params
+        return self
+
+    def initial_memory(self, n: int) -> dict[str, np.ndarray]:
+        return {}
+
+    def released(self, q: dict[str, np.ndarray]) -> np.ndarray:
+        """The wheels whose cylinders are below the return spring's pressure (no brake torque), (n, 4)."""
+        return q["pressure_bar"] < self.cylinder.return_bar - 0.05
+
+    def valves(self, q: dict[str, np.ndarray], m: dict[str, np.ndarray]) -> np.ndarray:
+        raise NotImplementedError
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        batch, single = bound_batch(self, observation, np.float64)
+        n = batch.shape[0]
+        if not (isinstance(state, dict) and all(np.shape(v)[:1] == (n,) for v in state.values())):
+            state = self.initial_memory(n)
+        elif episode_start is not None:
+            starts = np.broadcast_to(np.atleast_1d(np.asarray(episode_start, dtype=bool)), (n,))
+            if starts.any():
+                fresh = self.initial_memory(n)
+                for key, value in fresh.items():
+                    state[key][starts] = value[starts]
+        actions = self.valves(self.env.decode_observation(batch), state).astype(np.int64)
+        return (actions[0] if single else actions), state
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClassicWSPParams:
+    """The classic WSP's thresholds (slips as fractions of the reference speed; decelerations of the wheel beyond
+    the train's, m/s^2) and re-application pulses (s)."""
+
+    slip_vent: float = 0.15
+    slip_hold: float = 0.05
+    decel_vent_mps2: float = 10.0
+    decel_hold_mps2: float = 4.0
+    spin_up_mps2: float = 2.0           # a wheel accelerating faster than this beyond the train is left to recover
+    fill_pulse_s: float = 0.03
+    hold_pulse_s: float = 0.06
+    filter_s: float = 0.02              # the wheel deceleration's low-pass time constant
+    inhibit_speed_mps: float = 1.0      # below it the valves fill (the brake as demanded, to standstill)
+
+    def __post_init__(self) -> None:
+        limits = {"slip_vent": (0.0, 1.0), "slip_hold": (0.0, 1.0), "decel_vent_mps2": (0.0, 100.0),
+                  "decel_hold_mps2": (0.0, 100.0), "spin_up_mps2": (0.0, 100.0), "fill_pulse_s": (0.0, 10.0),
+                  "hold_pulse_s": (0.0, 10.0), "filter_s": (0.0, 1.0), "inhibit_speed_mps": (0.0, 20.0)}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            lo, hi = limits[f.name]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"{f.name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        if self.slip_hold > self.slip_vent:
+            raise ValueError(f"slip_hold = {self.slip_hold!r} must not exceed slip_vent = {self.slip_vent!r}")
+        if self.decel_hold_mps2 > self.decel_vent_mps2:
+            raise ValueError(f"decel_hold_mps2 = {self.decel_hold_mps2!r} must not exceed decel_vent_mps2 = "
+                             f"{self.decel_vent_mps2!r}")
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+class ClassicWSP(ValveController):
+    """The classic valve WSP (module docstring) with the Kalman reference speed."""
+
+    name = "wsp-classic"
+
+    def __init__(self, params: ClassicWSPParams | None = None, estimator: SpeedEstimator | None = None,
+                 name: str | None = None) -> None:
+        super().__init__()
+        self.params = params or ClassicWSPParams()
+        self.estimator = estimator or SpeedEstimator()
+        if name is not None:
+            self.name = name
+
+    def initial_memory(self, n):
+        return {**self.estimator.initial_memory(n), "prev": np.zeros((n, 4)), "decel": np.zeros((n, 4)),
+                "pulse": np.zeros((n, 4))}
+
+    def valves(self, q, m):
+        p, dt = self.params, self.dt
+        wheel = q["wheel_speed_rad_s"] * self.rw
+        fresh = ~m["est_started"]
+        a_train = q["deceleration_mps2"]
+        v_ref = self.estimator.update(m, wheel, a_train, dt, self.released(q))
+        m["prev"][fresh] = wheel[fresh]
+        raw = (m["prev"] - wheel) / dt - a_train[:, None]           # the wheel's deceleration beyond the train's
+        m["prev"] = wheel.copy()
+        k = dt / (p.filter_s + dt)
+        m["decel"] += k * (raw - m["decel"])
+        decel = m["decel"]
+        slip = (v_ref[:, None] - wheel) / np.maximum(v_ref, 1.0)[:, None]
+        out = np.full(wheel.shape, FILL, dtype=np.int64)
+        vent = (slip > p.slip_vent) | (decel > p.decel_vent_mps2)
+        hold = ~vent & ((slip > p.slip_hold) | (decel > p.decel_hold_mps2) | (decel < -p.spin_up_mps2))
+        apply = ~vent & ~hold
+        # re-application in pulses: fill for fill_pulse_s, hold for hold_pulse_s, ...; a wheel at the demand fills
+        period = p.fill_pulse_s + p.hold_pulse_s
+        m["pulse"] = np.where(apply, m["pulse"] + dt, 0.0)
+        if period > 0.0:
+            phase = np.mod(m["pulse"] - dt, period)
+            pulsed_hold = apply & (phase >= p.fill_pulse_s - 1e-12) & (q["pressure_bar"] < 0.98 * self.cylinder.demand_bar)
+        else:
+            pulsed_hold = np.zeros_like(apply)
+        out[vent] = VENT
+        out[hold | pulsed_hold] = HOLD
+        out[(v_ref < p.inhibit_speed_mps)[:, None] & np.ones((1, 4), dtype=bool)] = FILL
+        return out
+
+
+class SlipPIValves(ValveController):
+    """slip-pi on the estimated speed: the creep PI loop's torque as a target pressure, reached by the valves."""
+
+    name = "slip-pi-valves"
+
+    def __init__(self, target_creep: float = 0.02, band_bar: float = 0.05, estimator: SpeedEstimator | None = None) -> None:
+        super().__init__()
+        if not (isinstance(target_creep, (int, float)) and 0.0 < target_creep < 0.5):
+            raise ValueError(f"target_creep = {target_creep!r} is outside the allowed range (0, 0.5)")
+        if not (isinstance(band_bar, (int, float)) and 0.0 <= band_bar <= 1.0):
+            raise ValueError(f"band_bar = {band_bar!r} is outside the allowed range [0, 1]")
+        self.target, self.band = float(target_creep), float(band_bar)
+        self.estimator = estimator or SpeedEstimator()
+
+    def initial_memory(self, n):
+        return {**self.estimator.initial_memory(n), "integral": np.full((n, 4), INITIAL_TORQUE_NM)}
+
+    def valves(self, q, m):
+        c = self.cylinder
+        v = self.estimator.update(m, q["wheel_speed_rad_s"] * self.rw, q["deceleration_mps2"], self.dt,
+                                  self.released(q))
+        top = c.torque_nm(c.demand_bar)
+        torque = creep_pi_torques(self.target, q["wheel_speed_rad_s"], v, m["integral"], self.rw, self.dt, float(top))
+        target = np.where(torque > 0.0, c.return_bar + torque / c.torque_per_bar_nm, 0.0)
+        p = q["pressure_bar"]
+        out = np.full(p.shape, HOLD, dtype=np.int64)
+        out[p < target - self.band] = FILL
+        out[p > target + self.band] = VENT
+        out[target >= c.demand_bar - self.band] = FILL
+        return out
