@@ -155,18 +155,38 @@ def _agent_row(r: Resolved, suite: Suite, results: list, reps: int) -> dict[str,
                             "slid": slid(res), "stopped": res.stopped,
                             "braking_distance_m": res.braking_distance_m, "limit_distance_m": res.limit_distance_m,
                             "over_limit_pct": None if fail else res.over_limit_pct})
+        if res.wsp:                     # HSBrakeWSP-v0: the EN 15595-style figures
+            per_episode[-1].update(_wsp_figures(res))
     groups = suite.groups
     eta_by_group = [[e["eta"] for e in per_episode if e["group"] == g] for g in groups]
     m = group_matrix(eta_by_group)
     point, lo, hi = iqm_ci(m, reps)
     pct = [e["over_limit_pct"] for e in per_episode]
     clean = [p for p in pct if p is not None]
-    return {"agent": r.spec, "means": r.means, "iqm_eta": point, "ci95_eta": [lo, hi],
+    wsp = {}
+    if per_episode and "air_l" in per_episode[0]:
+        wsp = {"mean_air_l": float(np.mean([e["air_l"] for e in per_episode])),
+               "mean_valve_actuations": float(np.mean([e["valve_actuations"] for e in per_episode])),
+               "max_sliding_energy_kj": float(np.max([e["max_sliding_energy_kj"] for e in per_episode])),
+               "max_slip": float(np.max([e["max_slip"] for e in per_episode]))}
+    return {"agent": r.spec, "means": r.means, **wsp, "iqm_eta": point, "ci95_eta": [lo, hi],
             "mean_eta": float(np.mean(m)), "worst_eta": float(np.min(m)),
             "failure_rate": float(np.mean([e["failed"] for e in per_episode])),
             "iqm_over_limit_pct": iqm(np.asarray(clean)[:, None]) if clean else None,
             "group_mean_eta": dict(zip(groups, [float(np.mean(g)) for g in eta_by_group])),
             "episodes": per_episode}
+
+
+def _wsp_figures(res) -> dict[str, Any]:
+    """An HSBrakeWSP-v0 episode's figures: the stopping-distance extension against the adhesion limit (%, any stop),
+    the air (free litres let in and out, all wheels), the valve actuations, each wheel's sliding energy (kJ) and the
+    largest slip."""
+    dist = res.braking_distance_m
+    energy = [e / 1e3 for e in res.wsp["sliding_energy_j"]]
+    return {"extension_pct": None if dist is None else 100.0 * (dist / res.limit_distance_m - 1.0),
+            "air_l": float(sum(res.wsp["air_l"])), "valve_actuations": int(sum(res.wsp["valve_actuations"])),
+            "sliding_energy_kj": energy, "max_sliding_energy_kj": float(max(energy)),
+            "max_slip": float(max(res.wsp["max_slip"]))}
 
 
 def format_table(report: dict[str, Any]) -> str:
@@ -183,6 +203,15 @@ def format_table(report: dict[str, Any]) -> str:
                      f"{row['worst_eta']:>6.3f} {100 * row['failure_rate']:>6.1f}% {pct:>15}")
     lines.append("eta = adhesion-limited distance / distance (1: the limit; 0: slid or did not stop); CI: 95 % "
                  "stratified bootstrap over the suite's episodes (rliable)")
+    rows = [r for r in report["agents"] if "mean_air_l" in r]
+    if rows:
+        head = f"{'agent':<28} {'air L':>8} {'actuations':>11} {'max sliding energy kJ':>22} {'max slip':>9}"
+        lines += ["", head, "-" * len(head)]
+        for row in sorted(rows, key=lambda r: -r["iqm_eta"]):
+            lines.append(f"{row['agent']:<28} {row['mean_air_l']:>8.0f} {row['mean_valve_actuations']:>11.0f} "
+                         f"{row['max_sliding_energy_kj']:>22.0f} {row['max_slip']:>9.3f}")
+        lines.append("per episode (mean): free air let in and out of the four cylinders, valve actuations; over "
+                     "the suite: the largest sliding energy of a wheel and the largest slip")
     return "\n".join(lines)
 
 

@@ -15,13 +15,16 @@ import yaml
 from .base import Agent
 from .baselines.controllers import ConstantTorque, CreepOracle, OptimalConstantTorque, SlipPI, WheelSlideProtection
 
-__all__ = ["POLICIES", "MANIFEST", "ShippedAgent", "shipped_agents", "make_agent", "check_agent_name", "NAMES",
+__all__ = ["POLICIES", "MANIFEST", "WSP_BASELINE_NAMES", "WSP_TUNED", "ShippedAgent", "shipped_agents", "make_agent", "check_agent_name", "NAMES",
            "FIXED_NAMES", "BASELINE_NAMES", "describe_agent"]
 
 POLICIES = Path(__file__).resolve().parent / "policies"
 MANIFEST = POLICIES / "manifest.yml"
 
 BASELINE_NAMES = ("optimal-constant", "optimal-constant-dry", "wsp", "slip-pi", "creep-oracle")
+# the baselines of HSBrakeWSP-v0 (valve commands, the train's own sensing)
+WSP_BASELINE_NAMES = ("wsp-classic", "wsp-tuned", "slip-pi-valves")
+WSP_TUNED = POLICIES / "baselines" / "wsp-tuned" / "params.yml"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,9 +70,9 @@ def shipped_agents(manifest: Path = MANIFEST) -> dict[str, ShippedAgent]:
 
 
 LEARNED_NAMES = ("ppo", "sac", "learned")
-NAMES = ("constant:TORQUE_NM", *BASELINE_NAMES, "ppo, sac (learned from the reward alone, on the torques)",
+NAMES = ("constant:TORQUE_NM", *BASELINE_NAMES, *WSP_BASELINE_NAMES, "ppo, sac (learned from the reward alone, on the torques)",
          "learned (creep targets over the PI loop)", "PATH (a run folder or model .zip)")
-FIXED_NAMES = (*BASELINE_NAMES, *LEARNED_NAMES)     # the named agents: the baselines and the shipped learned ones
+FIXED_NAMES = (*BASELINE_NAMES, *WSP_BASELINE_NAMES, *LEARNED_NAMES)   # the named agents: baselines, shipped learned
 
 
 def _is_path(name: str) -> bool:
@@ -114,6 +117,14 @@ def make_agent(name: str, trust: bool = False) -> Agent:
                  "wsp": WheelSlideProtection, "slip-pi": SlipPI, "creep-oracle": CreepOracle}
     if name in baselines:
         return baselines[name]()
+    if name in WSP_BASELINE_NAMES:
+        from .baselines.wsp_valves import ClassicWSP, SlipPIValves, load_classic_params
+
+        if name == "slip-pi-valves":
+            return SlipPIValves()
+        if name == "wsp-tuned":
+            return ClassicWSP(load_classic_params(WSP_TUNED), name="wsp-tuned")
+        return ClassicWSP()
     if name in LEARNED_NAMES:
         from .rl.loading import load
 
@@ -134,6 +145,10 @@ def describe_agent(name: str) -> str:
         return f"{name}: a constant torque on every wheel"
     if name in BASELINE_NAMES:
         return f"{name}: a rule-based baseline"
+    if name in WSP_BASELINE_NAMES:
+        what = {"wsp-classic": "the classic valve WSP, hand-set", "slip-pi-valves": "slip-pi through the valves",
+                "wsp-tuned": f"the classic valve WSP, its parameters from the search ({WSP_TUNED.relative_to(POLICIES.parent.parent)})"}
+        return f"{name}: a rule-based baseline of HSBrakeWSP-v0 ({what[name]}, on the estimated speed)"
     if name in LEARNED_NAMES:
         entry = shipped_agents()[name]
         return f"{name}: {entry.recipe}, {entry.shipped}/{entry.checkpoint} (the protocol-chosen checkpoint)"

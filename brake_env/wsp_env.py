@@ -168,7 +168,8 @@ class HSBrakeWSPEnv(HSBrakeEnv):
     ``info`` adds ``pressure_bar``, ``valve`` (what each valve does now, after the dead time), ``measured_wheel_speed_rad_s``,
     ``measured_deceleration_mps2``, ``air_l`` (free air so far) and ``valve_actuations``; ``info["braking"]``
     (and ``braking_summary()``) add per wheel ``air_l``, ``valve_actuations``, ``sliding_energy_j`` (the
-    integral of adhesion force x slip velocity, the wheel-flat risk) and ``max_slip`` (the largest creep).
+    integral of adhesion force x slip velocity, the wheel-flat risk) and ``max_slip`` (the largest creep above the
+    lock cut-off speed, 3 m/s).
 
     ## Version History
 
@@ -280,7 +281,8 @@ class HSBrakeWSPEnv(HSBrakeEnv):
             slip0 = np.maximum(max(v0, 0.0) - omega0 * e.wheel_radius_m, 0.0)
             slip1 = np.maximum(max(v1, 0.0) - omega1 * e.wheel_radius_m, 0.0)
             e._sliding_energy += 0.5 * dt * (np.abs(force0) * slip0 + np.abs(force1) * slip1)
-            np.maximum(e._max_slip, wh[i, W_CREEP], out=e._max_slip)
+            if v1 > e._sim.scenario.numerics.lock_cutoff_speed_mps:       # as the lock and the evaluation count it
+                np.maximum(e._max_slip, wh[i, W_CREEP], out=e._max_slip)
             used = float((e._cylinders.air_in_l + e._cylinders.air_out_l).sum())
             air[i] = -self.air_weight * (used - e._air_before)
             e._air_before = used

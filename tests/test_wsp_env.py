@@ -162,7 +162,8 @@ def test_the_episode_figures_are_recomputed_from_the_step_infos():
     np.testing.assert_allclose(summary["sliding_energy_j"], energy, rtol=1e-9)
     assert np.all(np.array(summary["sliding_energy_j"]) > 0)
     creep = np.array([i["creep"] for i in infos])
-    np.testing.assert_allclose(summary["max_slip"], creep.max(axis=0), rtol=0, atol=0)
+    hot = v > 3.0                                   # above the lock cut-off speed
+    np.testing.assert_allclose(summary["max_slip"], np.maximum(creep[hot].max(axis=0), 0.0), rtol=0, atol=0)
     air_terms = np.array([i["reward_terms"]["air"] for i in infos[1:]])
     np.testing.assert_allclose(air_terms.sum(), -w_air * air.sum(), rtol=1e-9)
     for r, i in zip(rewards, infos[1:]):

@@ -28,8 +28,8 @@ import numpy as np
 from ..base import Agent, bound_batch
 from .slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
 
-__all__ = ["SpeedEstimator", "ValveController", "ClassicWSPParams", "ClassicWSP", "SlipPIValves", "VENT", "HOLD",
-           "FILL"]
+__all__ = ["EstimatorParams", "SpeedEstimator", "ValveController", "ClassicWSPParams", "ClassicWSP", "SlipPIValves",
+           "load_classic_params", "VENT", "HOLD", "FILL"]
 
 VENT, HOLD, FILL = 0, 1, 2
 
@@ -248,3 +248,19 @@ class SlipPIValves(ValveController):
         out[p > target + self.band] = VENT
         out[target >= c.demand_bar - self.band] = FILL
         return out
+
+
+def load_classic_params(path) -> ClassicWSPParams:
+    """The classic WSP's parameters from a YAML file (``params:`` a mapping of :class:`ClassicWSPParams` fields, as
+    :mod:`agents.baselines.wsp_tuning` writes it); a ValueError naming the file for a missing or malformed one."""
+    from pathlib import Path
+
+    import yaml
+
+    path = Path(path)
+    try:
+        table = yaml.safe_load(path.read_text())
+        params = table["params"]
+        return ClassicWSPParams(**{k: float(v) for k, v in params.items()})
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as err:
+        raise ValueError(f"{path}: not a classic WSP parameter file ({type(err).__name__}: {err})") from None

@@ -20,6 +20,7 @@ from brake_env.env import unbatch_infos
 from brake_env.env_config import EnvConfig
 from brake_env.limits import PeakAdhesionBatch, adhesion_limit
 from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
+from brake_env.wsp_env import HSBrakeWSPVectorEnv, WSPEnvConfig
 
 from .scores import episode_eta, failed
 
@@ -46,6 +47,8 @@ class EpisodeResult:
     lock_time_s: list[float | None]
     eta: float = math.nan                   # adhesion utilisation: limit / distance, 0 when failed (scores.py)
     series: dict[str, list] = field(default_factory=dict)
+    # HSBrakeWSP-v0's figures per wheel (air_l, valve_actuations, sliding_energy_j, max_slip); empty elsewhere
+    wsp: dict[str, list] = field(default_factory=dict)
 
     def row(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if k != "series"}
@@ -112,11 +115,13 @@ class EpisodeMeter:
             adhesion_utilisation=float(np.sum(self.used[i]) / np.sum(avail)) if avail else math.nan,
             daf_leading=summary["daf"][0], daf_trailing=summary["daf"][3], limit_distance_m=limit,
             over_limit_pct=(100.0 * (dist / limit - 1.0)) if dist else None, episode_return=float(episode_return),
-            lock_time_s=summary["lock_time_s"], series=self.series[i])
+            lock_time_s=summary["lock_time_s"], series=self.series[i],
+            wsp={key: summary[key] for key in WSP_FIGURES if key in summary})
         result.eta = episode_eta(result)
         return result
 
 
+WSP_FIGURES = ("air_l", "valve_actuations", "sliding_energy_j", "max_slip")
 _METER_KEYS = ("speed_mps", "creep", "contact_force_n", "travel_m", "adhesion_force_n", "time_s", "wheel_speed_rad_s")
 
 
@@ -145,16 +150,26 @@ def run_episode(env: gym.Env, agent, seed: int, record_every: int = 5, measure: 
     return meter.result(0, getattr(agent, "name", type(agent).__name__), seed, u.braking_summary(), ret)
 
 
+# the HSBrake entry points: the config class each builds, and its vector env
+_ENTRY_POINTS = {"brake_env.env:HSBrakeEnv": (EnvConfig, HSBrakeVectorEnv),
+                 "brake_env.wsp_env:HSBrakeWSPEnv": (WSPEnvConfig, HSBrakeWSPVectorEnv)}
+
+
 def env_config_for(env_id: str, env_kwargs: dict[str, Any] | None = None):
     """The :class:`~brake_env.env_config.EnvConfig` that ``gymnasium.make(env_id, **env_kwargs)`` builds (an HSBrake id:
-    its registered keywords, then ``env_kwargs``)."""
+    its registered keywords, then ``env_kwargs``; a WSP id: a :class:`~brake_env.wsp_env.WSPEnvConfig`)."""
     spec = gym.spec(env_id)
-    if spec.entry_point != "brake_env.env:HSBrakeEnv":
+    if spec.entry_point not in _ENTRY_POINTS:
         raise ValueError(f"env_id = {env_id!r}: not an HSBrake id (its entry point is {spec.entry_point!r})")
     if spec.max_episode_steps is not None:
         raise ValueError(f"env_id = {env_id!r} registers max_episode_steps: the batched evaluation does not add a "
                          "TimeLimit")
-    return EnvConfig().replace(**{**spec.kwargs, **(env_kwargs or {})})
+    config_class = _ENTRY_POINTS[spec.entry_point][0]
+    return config_class().replace(**{**spec.kwargs, **(env_kwargs or {})})
+
+
+def _vector_class(config: EnvConfig) -> type:
+    return HSBrakeWSPVectorEnv if isinstance(config, WSPEnvConfig) else HSBrakeVectorEnv
 
 
 def run_episodes(episodes: list[tuple[Any, Any, int]], record_every: int = 5, measure: bool = True,
@@ -169,8 +184,8 @@ def run_episodes(episodes: list[tuple[Any, Any, int]], record_every: int = 5, me
     results: list[EpisodeResult | None] = [None] * len(episodes)
     configs = [config for _, config, _ in episodes]
     for group in batch_groups(configs):
-        venv = HSBrakeVectorEnv(configs=[configs[i] for i in group], autoreset_mode="disabled", prewarm=False,
-                                num_threads=num_threads)
+        venv = _vector_class(configs[group[0]])(configs=[configs[i] for i in group], autoreset_mode="disabled",
+                                                prewarm=False, num_threads=num_threads)
         try:
             _run_group(venv, [episodes[i] for i in group], group, results, record_every, measure, on_result)
         finally:

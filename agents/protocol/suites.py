@@ -1,4 +1,4 @@
-"""The benchmark's suites: named, versioned sets of seeded episodes of ``HSBrake-v0``.
+"""The benchmark's suites: named, versioned sets of seeded episodes of ``HSBrake-v0`` (and of ``HSBrakeWSP-v0``).
 
 A suite is a grid of *groups* (a scenario: a speed, a rail, a track, an actuator...), each of the same number
 of episodes that differ in their seed (a new random track profile, a new point where a change of rail comes).
@@ -11,6 +11,9 @@ Its cases are data, and a fingerprint of them is part of the suite: a change to 
 - ``ood``: what no recipe trains on: speeds below and above the training range, the low-adhesion rail, a rail
   turning from wet back to dry and from dry to low adhesion, a wet patch, a slower brake actuator, sensor
   noise and the rigid track.
+- ``wsp`` (on ``HSBrakeWSP-v0``, a train's sensors and valves): the EN 15595-style test programme, a dry
+  reference, low and very low adhesion and a sudden change from dry to low, from 50, 70 and 90 m/s;
+  ``wsp-validation`` chooses the learned WSP's checkpoints.
 
 Seeds. Every suite version takes its own block of reset seeds at or above :data:`SUITE_SEED_FLOOR` (10**9),
 block ``name`` x 10**7 + version x 10**5 + case index; a training stream starts from seeds below
@@ -29,14 +32,15 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ENV_ID", "Case", "Suite", "SUITES", "LATEST", "get_suite", "suite_names", "SUITE_SEED_FLOOR",
+__all__ = ["ENV_ID", "WSP_ENV_ID", "Case", "Suite", "SUITES", "LATEST", "get_suite", "suite_names", "SUITE_SEED_FLOOR",
            "TRAINING_SEED_LIMIT", "EVAL_ENV_SEED_OFFSET"]
 
 ENV_ID = "HSBrake-v0"
 SUITE_SEED_FLOOR = 10**9
 TRAINING_SEED_LIMIT = 10**6           # train.py --seed must lie in [0, TRAINING_SEED_LIMIT)
 EVAL_ENV_SEED_OFFSET = 10**6          # a run's periodic-evaluation env starts from seed + this
-_BLOCKS = {"validation": 110, "test": 120, "ood": 130}    # x 10**7
+_BLOCKS = {"validation": 110, "test": 120, "ood": 130, "wsp-validation": 140, "wsp": 150}    # x 10**7
+WSP_ENV_ID = "HSBrakeWSP-v0"
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,16 @@ def _ood_groups() -> list[tuple[str, list[dict[str, Any]]]]:
     ]
 
 
+# the EN 15595-style programme of the WSP suites: a dry reference, low and very low adhesion, a sudden change
+_WSP_RAILS = (("dry", {"rail": "dry"}), ("low", {"rail": "low"}), ("very low", {"rail": "very_low"}),
+              ("dry to low", {"rail": "change", "change_rails": ["dry", "low"]}))
+
+
+def _wsp_groups(speeds, repeats: int) -> list[tuple[str, list[dict[str, Any]]]]:
+    return [(f"{v:g} m/s {label}", [{"initial_speed_mps": float(v), **env}] * repeats)
+            for v in speeds for label, env in _WSP_RAILS]
+
+
 def _legacy(name: str, speeds, base: int) -> tuple[Case, ...]:
     return _grid(name, 1, _speed_rail(speeds, _RAILS), base=base)
 
@@ -140,6 +154,11 @@ _ALL = [
           "45 episodes: 50-90 m/s x dry, wet, change, three unseen random track profiles each"),
     Suite("ood", 1, ENV_ID, _grid("ood", 1, _ood_groups()),
           "30 episodes: ten scenarios no recipe trains on, three episodes each"),
+    Suite("wsp-validation", 1, WSP_ENV_ID, _grid("wsp-validation", 1, _wsp_groups((60.0, 80.0), 1)),
+          "8 episodes of HSBrakeWSP-v0: 60, 80 m/s x dry, low, very low adhesion, dry to low; for choosing"),
+    Suite("wsp", 1, WSP_ENV_ID, _grid("wsp", 1, _wsp_groups((50.0, 70.0, 90.0), 3)),
+          "36 episodes of HSBrakeWSP-v0, the EN 15595-style programme: 50, 70, 90 m/s x dry reference, low and "
+          "very low adhesion, a sudden change from dry to low; three random track profiles each"),
 ]
 SUITES: dict[str, Suite] = {s.key: s for s in _ALL}
 LATEST: dict[str, str] = {}
