@@ -22,6 +22,8 @@ FINGERPRINTS = {
     "validation@2": "aef47406e27274e2",
     "test@2": "c7071176b0102e9b",
     "ood@1": "f2f0f2c867b3dc80",
+    "wsp-validation@1": "96295701964a8045",
+    "wsp@1": "e2fad0372a4ca3b4",
 }
 
 
@@ -66,6 +68,11 @@ def test_the_suites_hold_the_grids_they_promise():
     assert {tuple(e["change_rails"]) for e in envs if "change_rails" in e} == {("wet", "dry"), ("dry", "low")}
     assert any(e.get("track") == "rigid" for e in envs) and any(e.get("sensor_noise", 0) > 0 for e in envs)
     assert any(e.get("actuator_time_constant_s", 0.1) > 0.1 for e in envs)
+    wsp = get_suite("wsp")
+    assert wsp.env_id == "HSBrakeWSP-v0" and len(wsp) >= 36 and wsp.episodes_per_group >= 3
+    assert {c.env["initial_speed_mps"] for c in wsp.cases} == {50.0, 70.0, 90.0}
+    assert {(c.env["rail"], tuple(c.env.get("change_rails", ()))) for c in wsp.cases} == {
+        ("dry", ()), ("low", ()), ("very_low", ()), ("change", ("dry", "low"))}
     for key, suite in SUITES.items():
         counts = {g: sum(c.group == g for c in suite.cases) for g in suite.groups}
         assert len(set(counts.values())) == 1, f"{key}: groups of unequal size {counts}"
