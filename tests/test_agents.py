@@ -513,6 +513,43 @@ def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
         assert needed <= files <= needed | {"test.json"}
 
 
+def test_a_slimmed_model_acts_as_the_original_bit_for_bit(tmp_path):
+    """agents.rl.checkpoints.slim_model: the optimizers' moments dropped (a third of the size for Adam), every
+    weight kept, so the loaded agent's actions are the original's bit for bit; the shipped checkpoints are slim."""
+    import io
+    import shutil
+    import zipfile
+
+    import torch
+
+    from agents.registry import shipped_agents
+    from agents.rl.checkpoints import slim_model
+    from agents.rl.loading import load
+
+    entry = shipped_agents()["ppo"]
+    run = tmp_path / "run"
+    shutil.copytree(entry.model_path.parents[1], run)
+    target = run / "eval" / entry.model_path.name
+    slim_model(entry.model_path, target)
+
+    def moments(path):
+        with zipfile.ZipFile(path) as zf:
+            return {m: torch.load(io.BytesIO(zf.read(m)), weights_only=True) for m in zf.namelist()
+                    if m.endswith("optimizer.pth")}
+
+    assert moments(target) and all(st["state"] == {} and st["param_groups"] for st in moments(target).values())
+    with zipfile.ZipFile(target) as zf, zipfile.ZipFile(entry.model_path) as orig:
+        assert zf.read("policy.pth") == orig.read("policy.pth")
+    env = gym.make("HSBrake-v0")
+    env.reset(seed=0)
+    rows = np.stack([env.observation_space.sample() for _ in range(32)])
+    a, _ = load(entry.model_path).bind(env).predict(rows, None, np.ones(32, bool))
+    b, _ = load(target).bind(env).predict(rows, None, np.ones(32, bool))
+    assert np.array_equal(a, b)
+    for name, shipped in shipped_agents().items():
+        assert all(st["state"] == {} for st in moments(shipped.model_path).values()), f"{name} is not slim"
+
+
 def test_shipped_artefacts_stay_small():
     from agents.registry import POLICIES
 

@@ -19,7 +19,8 @@ from brake_env.atomic_io import atomic_output
 
 from .normalization import CorruptFileError, load_normalization, normalization_beside, save_normalization
 
-__all__ = ["SavedState", "read_model_settings", "save_state", "checkpoint_paths", "complete_states", "CheckpointEvery", "describe_state"]
+__all__ = ["SavedState", "read_model_settings", "save_state", "checkpoint_paths", "complete_states", "CheckpointEvery", "describe_state",
+           "slim_model"]
 
 
 @dataclass(frozen=True)
@@ -155,3 +156,27 @@ def describe_state(state: SavedState, skipped: list[str]) -> str:
     if skipped:
         line += f" (skipped: {'; '.join(skipped[:3])}{' ...' if len(skipped) > 3 else ''})"
     return line
+
+
+def slim_model(source: Path, target: Path) -> Path:
+    """A copy of the SB3 model zip ``source`` at ``target`` without its optimizers' moment estimates: every
+    ``*optimizer.pth`` member keeps its parameter groups (learning rate, betas) with an empty state, which acting
+    never reads; the policy's weights and every other member are copied byte for byte. A shipped checkpoint is
+    then a third of its size (Adam keeps two moments per weight). Resuming training from it restarts Adam's
+    moments, as a fresh optimizer would."""
+    import io
+
+    import torch
+
+    with zipfile.ZipFile(source) as zin, atomic_output(target, suffix=".zip") as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+            for info in zin.infolist():
+                raw = zin.read(info.filename)
+                if info.filename.endswith("optimizer.pth"):
+                    state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+                    state = {**state, "state": {}}
+                    buf = io.BytesIO()
+                    torch.save(state, buf)
+                    raw = buf.getvalue()
+                zout.writestr(info, raw)
+    return Path(target)
