@@ -1,8 +1,8 @@
 """The WSP report: ``python -m agents.wsp_report`` writes the tables of docs/wsp.md and its speed / pressure traces
 from the committed benchmark reports of the ``wsp`` suite.
 
-It reads every ``docs/results/benchmark/*/wsp@1.json`` (written by ``python -m agents.benchmark AGENT ... --suite
-wsp --out docs/results/benchmark/baselines``), replaces the block between ``<!-- wsp-tables -->`` and
+It reads every ``docs/results/wsp/*/wsp@1.json`` (written by ``python -m agents.benchmark AGENT ... --suite
+wsp --out docs/results/wsp/baselines``), replaces the block between ``<!-- wsp-tables -->`` and
 ``<!-- /wsp-tables -->`` of docs/wsp.md with the summary and the per-group tables, and draws the traces of one
 episode per baseline (``docs/wsp/trace_AGENT.png``: train speed, the estimate and the wheels; cylinder
 pressures and valve commands), the kind of record a WSP supplier shows from a test run. ``--check`` exits 1 when
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-REPORTS = ROOT / "docs" / "results" / "benchmark"
+REPORTS = ROOT / "docs" / "results" / "wsp"          # beside the HSBrake-v0 reports of agents.results
 PAGE = ROOT / "docs" / "wsp.md"
 FIGURES = ROOT / "docs" / "wsp"
 SUITE = "wsp@1"

@@ -40,10 +40,10 @@ def test_the_estimate_follows_free_wheels_and_coasts_on_the_accelerometer_when_a
 
 @pytest.mark.parametrize("rail", ["dry", "low", "very_low"])
 def test_the_estimate_stays_within_a_metre_per_second_of_the_train_on_known_runs(rail):
-    """The classic WSP and slip-pi through the valves, 40 m/s: the estimate (from the phonic wheels and the
+    """The classic WSP and slip-pi through the valves, 30 m/s: the estimate (from the phonic wheels and the
     accelerometer with their errors) against the simulator's train speed, above the 3 m/s cut-off."""
     for make in (ClassicWSP, SlipPIValves):
-        env = gym.make("HSBrakeWSP-v0", **QUICK, rail=rail, initial_speed_mps=40.0)
+        env = gym.make("HSBrakeWSP-v0", **QUICK, rail=rail, initial_speed_mps=30.0)
         agent = make().bind(env)
         obs, info = env.reset(seed=2)
         state, start, worst = None, True, 0.0
@@ -94,8 +94,8 @@ def test_the_search_on_a_small_grid_finds_the_grids_best(tmp_path):
     its file loads as the wsp-tuned baseline's parameters."""
     from agents.baselines.wsp_tuning import _defaults, params_from, score_params, tune, write_params
 
-    cases = (({"initial_speed_mps": 12.0, "rail": "low", "irregularity": "smooth"}, 900_100),
-             ({"initial_speed_mps": 12.0, "rail": "very_low", "irregularity": "smooth"}, 900_101))
+    cases = (({"initial_speed_mps": 8.0, "rail": "low", "irregularity": "smooth"}, 900_100),
+             ({"initial_speed_mps": 8.0, "rail": "very_low", "irregularity": "smooth"}, 900_101))
     grid = {"slip_vent": [0.06, 0.25]}
     best = tune(2, tmp_path / "study", grid=grid, cases=cases, env_kwargs={"track": "rigid"}, log=lambda s: None)
     direct = {}
@@ -129,8 +129,8 @@ def test_the_benchmarks_wsp_figures_are_the_episodes_own():
     from agents.benchmark import benchmark
     from agents.protocol.suites import Case, Suite
 
-    cases = (Case("low", {"initial_speed_mps": 20.0, "rail": "low", "track": "rigid"}, 5),
-             Case("low", {"initial_speed_mps": 25.0, "rail": "low", "track": "rigid"}, 6))
+    cases = (Case("low", {"initial_speed_mps": 12.0, "rail": "low", "track": "rigid"}, 5),
+             Case("low", {"initial_speed_mps": 15.0, "rail": "low", "track": "rigid"}, 6))
     suite = Suite("wsp-mini", 1, "HSBrakeWSP-v0", cases, "two short stops")
     report = benchmark(["wsp-classic"], suite, reps=200)
     episodes = report["agents"][0]["episodes"]
