@@ -29,7 +29,7 @@ BEGIN, END = "<!-- wsp-tables -->", "<!-- /wsp-tables -->"
 TRACE_GROUP = "70 m/s dry to low"
 TRACE_AGENTS = ("wsp-tuned", "slip-pi-valves")
 
-__all__ = ["load_rows", "tables", "write_page", "draw_traces", "main"]
+__all__ = ["load_rows", "tables", "write_page", "trace", "draw_traces", "build_parser", "main"]
 
 
 def load_rows(reports: Path = REPORTS, suite: str = SUITE) -> list[dict[str, Any]]:
@@ -154,12 +154,16 @@ def draw_traces(folder: Path = FIGURES, agents=TRACE_AGENTS, group: str = TRACE_
     return paths
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agents.wsp_report", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--check", action="store_true", help="exit 1 if docs/wsp.md's tables differ from the reports")
     p.add_argument("--no-figures", action="store_true", help="tables only")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     page = write_page(tables(load_rows()))
     if args.check:
         if page != PAGE.read_text():

@@ -86,6 +86,14 @@ def test_every_command_line_parses():
             from agents.results import build_parser as results_parser
 
             results_parser().parse_args(args[3:])
+        elif args[1:3] == ["-m", "agents.baselines.wsp_tuning"]:
+            from agents.baselines.wsp_tuning import build_parser as wsp_tuning_parser
+
+            wsp_tuning_parser().parse_args(args[3:])
+        elif args[1:3] == ["-m", "agents.wsp_report"]:
+            from agents.wsp_report import build_parser as wsp_report_parser
+
+            wsp_report_parser().parse_args(args[3:])
         elif args[1:3] == ["-m", "agents.rl.normalization"]:
             assert "--trust" in args
         elif args[1].startswith("benchmarks/"):
