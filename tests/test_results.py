@@ -97,3 +97,17 @@ def test_the_committed_page_and_the_readme_come_from_the_committed_reports():
     _order_rows(summary, entries)
     assert PAGE.read_text() == render_page(entries, summary)
     assert readme_table(summary).strip() in (ROOT / "README.md").read_text()
+
+
+def test_the_wsp_page_comes_from_its_committed_reports():
+    """docs/wsp.md's tables are what agents.wsp_report makes of docs/results/wsp/*/wsp@1.json (its --check), and the
+    tables hold every agent of the reports with the WSP figures."""
+    from agents import wsp_report
+
+    assert wsp_report.main(["--check"]) == 0
+    rows = wsp_report.load_rows()
+    text = wsp_report.PAGE.read_text()
+    for row in rows:
+        assert f"| `{row['agent']}` | {row['iqm_eta']:.3f}" in text
+        assert {"mean_air_l", "mean_valve_actuations", "max_sliding_energy_kj", "max_slip"} <= set(row)
+    assert (wsp_report.FIGURES / "trace_wsp-tuned.png").exists()

@@ -204,3 +204,24 @@ def test_observe_train_speed_is_a_diagnostic_option():
     decoded = env.unwrapped.decode_observation(obs)
     assert decoded["train_speed_mps"] == pytest.approx(info["speed_mps"], rel=1e-6)
     np.testing.assert_allclose(decoded["wheel_speed_rad_s"], info["measured_wheel_speed_rad_s"], rtol=1e-6)
+
+
+def test_a_ppo_valve_policy_acts_row_by_row_as_sb3s_deterministic_predict():
+    """agents.rl.policy_net on a MultiDiscrete PPO policy: each valve's first largest logit, the same bits alone
+    and in a batch, equal to SB3's deterministic predict."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.rl.policy_net import rowwise_policy
+
+    env = gym.make("HSBrakeWSP-v0", **QUICK)
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
+    with torch.no_grad():                       # logits that the observation decides between
+        model.policy.action_net.weight.mul_(100.0)
+    act = rowwise_policy(model)
+    rows = np.stack([env.observation_space.sample() for _ in range(64)]).astype(np.float32)
+    batch = act(rows)
+    assert batch.dtype == np.int64 and batch.shape == (64, 4)
+    assert np.array_equal(batch, np.concatenate([act(rows[i:i + 1]) for i in range(64)]))
+    assert np.array_equal(batch, model.predict(rows, deterministic=True)[0])
+    assert len(np.unique(batch)) > 1

@@ -201,3 +201,32 @@ HSBrakeRandom-v0:
     eval_freq: 25000
     n_eval_episodes: 2
     checkpoint_freq: 25000
+HSBrakeWSP-v0:
+  ppo:
+    # development (no shipped version): PPO on the valves (MultiDiscrete fill / hold / vent) from the reward alone,
+    # from the train's own sensors; the time objective
+    action: torque               # the env's own action: here the valves
+    env_kwargs:
+      initial_speed_mps: [50.0, 90.0]
+      rail: [dry, low, very_low, change]
+      change_rails: [[dry, low], [low, dry], [dry, very_low]]
+      irregularity: random
+    n_envs: 16
+    vec_env: batched
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.995}
+    policy: MlpPolicy
+    n_steps: 128
+    batch_size: 512
+    n_epochs: 5
+    learning_rate: lin_3.0e-4
+    gamma: 0.995
+    gae_lambda: 0.95
+    clip_range: lin_0.2
+    ent_coef: 0.001
+    max_grad_norm: 0.5
+    policy_kwargs: {net_arch: {pi: [64, 64], vf: [256, 256]}, activation_fn: tanh}
+    shaping: {deceleration_mps2: 1.0, objective: time}
+    protocol: {eval_freq: 50000, suite: wsp-validation@1}
+    eval_freq: 1000000000
+    n_eval_episodes: 1
+    checkpoint_freq: 50000

@@ -124,11 +124,17 @@ def rowwise_policy(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
     docstring), computed row by row; None if the policy is not one this module supports."""
     from stable_baselines3.common.policies import ActorCriticPolicy
 
+    from gymnasium import spaces
+
     space = model.action_space
-    low, high = space.low, space.high
-    shape = space.shape
     n_in = int(np.prod(model.observation_space.shape))
     policy = model.policy
+    if isinstance(space, spaces.MultiDiscrete):
+        return _multidiscrete_rows(policy, space, n_in)
+    if not isinstance(space, spaces.Box):
+        return None
+    low, high = space.low, space.high
+    shape = space.shape
     if type(policy) is ActorCriticPolicy:
         if policy.squash_output or not _flatten_only(policy.pi_features_extractor, n_in):
             return None
@@ -155,5 +161,28 @@ def rowwise_policy(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
             _tanh_rows(x)
             return low + (0.5 * (x + 1.0) * (high - low))
         return np.clip(x, low, high)
+
+    return act
+
+
+def _multidiscrete_rows(policy: Any, space: Any, n_in: int) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The deterministic action of a PPO policy on a MultiDiscrete space (HSBrakeWSP-v0's valves): the logits row by
+    row, then the first largest of each choice's block, as SB3's MultiCategoricalDistribution.mode() takes it."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    if type(policy) is not ActorCriticPolicy or not _flatten_only(policy.pi_features_extractor, n_in):
+        return None
+    nvec = np.asarray(space.nvec).ravel()
+    layers = _layers(_flat(policy.mlp_extractor.policy_net, policy.action_net))
+    if not layers or layers[0].weight.shape[1] != n_in or layers[-1].weight.shape[0] != int(nvec.sum()):
+        return None
+    bounds = np.concatenate([[0], np.cumsum(nvec)])
+
+    def act(rows: np.ndarray) -> np.ndarray:
+        x = np.ascontiguousarray(rows, dtype=np.float32).reshape(-1, n_in)
+        for layer in layers:
+            x = layer(x)
+        out = np.stack([np.argmax(x[:, a:b], axis=1) for a, b in zip(bounds[:-1], bounds[1:])], axis=1)
+        return out.reshape((-1, *space.shape)).astype(np.int64)
 
     return act

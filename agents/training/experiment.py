@@ -286,8 +286,16 @@ def _protocol_callback(args: argparse.Namespace, out: Path, protocol: dict[str, 
                                   "validation, test, restore_rng")
     try:
         suite = get_suite(str(protocol.get("suite", "validation@1")))     # a recipe naming none: the suite before versions
-        if suite.name != "validation":
-            raise ValueError(f"protocol.suite = {suite.key!r}: checkpoints are chosen on a validation suite")
+        if not suite.name.endswith("validation"):
+            raise ValueError(f"protocol.suite = {suite.key!r}: checkpoints are chosen on a validation suite "
+                             "(validation, wsp-validation)")
+        import gymnasium as gym
+
+        import brake_env  # noqa: F401  (registers the ids)
+
+        if gym.spec(suite.env_id).entry_point != gym.spec(args.env).entry_point and protocol.get("env") is None:
+            raise ValueError(f"protocol.suite = {suite.key!r} is a suite of {suite.env_id}, another task than "
+                             f"{args.env}'s")
         return ProtocolCallback(out, int(protocol.get("eval_freq", 100_000)), suite=suite,
                                 limit=protocol.get("validation"), env_id=protocol.get("env"),
                                 restore_rng=protocol.get("restore_rng", False))
