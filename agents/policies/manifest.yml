@@ -1,8 +1,9 @@
 # The shipped learned agents: for each name, its recipe, every seed trained with it (run folders under
 # agents/policies/), the seed the name loads (the best on the recipe's validation suite; the test suites play no
-# part in the choice) and that seed's validation-chosen checkpoint. agents.registry reads this file. learned's
-# seeds are its fresh block (docs/benchmark.md); learned/seed_0-4 are version 0.5's development seeds, kept for
-# the figures docs/learning/aggregate.txt quotes.
+# part in the choice) and that seed's validation-chosen checkpoint. agents.registry reads this file. learned's and
+# ppo's seeds are their fresh blocks (docs/benchmark.md); learned/seed_0-4 (version 0.5) and ppo/seed_0-2 (version
+# 1.0) are development seeds, kept for the figures docs/learning/aggregate.txt quotes. The checkpoints are slim
+# (agents.rl.checkpoints.slim_model: no optimizer moments).
 learned:
   recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.6"
   seeds: [learned/seed_100, learned/seed_101, learned/seed_102, learned/seed_103, learned/seed_104, learned/seed_105,
@@ -10,10 +11,10 @@ learned:
   shipped: learned/seed_101
   checkpoint: eval/model_100096_steps.zip
 ppo:
-  recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.0"
-  seeds: [ppo/seed_0, ppo/seed_1, ppo/seed_2]
-  shipped: ppo/seed_0
-  checkpoint: eval/model_400128_steps.zip
+  recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.1"
+  seeds: [ppo/seed_200, ppo/seed_201, ppo/seed_202, ppo/seed_203, ppo/seed_204]
+  shipped: ppo/seed_200
+  checkpoint: eval/model_650208_steps.zip
 sac:
   recipe: "[HSBrake-v0][sac] in agents/rl/hyperparams.yml, version 1.2"
   seeds: [sac/seed_0, sac/seed_1, sac/seed_2]
