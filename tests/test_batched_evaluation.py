@@ -221,3 +221,33 @@ def test_the_batched_peak_adhesion_equals_the_numpy_grid():
             ref = PeakAdhesion(scenarios[index[j]])(v[j], fc[j], travel[j])
             np.testing.assert_allclose(out[j], ref, rtol=1e-14, atol=1e-9)
         assert out[0, 1] == 0.0
+
+
+def test_stopping_at_the_first_slide_keeps_every_validation_figure():
+    """run_episodes(stop_on_slide=True), as the protocol's validation runs: a stop that slides ends at its first
+    slide, failed with eta 0 as in the full run, and every other stop is the full run's, bit for bit; the
+    validation figures (over the limit, eta, slid) are the full run's."""
+    from agents.baselines.controllers import ConstantTorque
+    from agents.protocol.scores import failed, slid
+    from agents.protocol.suites import Case
+    from agents.protocol.validation import evaluate_cases
+
+    cases = [Case("wet", {"initial_speed_mps": 20.0, "rail": "wet", "track": "rigid"}, 7),
+             Case("dry", {"initial_speed_mps": 20.0, "rail": "dry", "track": "rigid"}, 8)]
+    seen_slide = False
+    for agent in (ConstantTorque(25e3), SlipPI()):
+        episodes = [(agent, env_config_for("HSBrake-v0", c.env), c.seed) for c in cases]
+        full = run_episodes(episodes, record_every=10**9, measure=False)
+        short = run_episodes(episodes, record_every=10**9, measure=False, stop_on_slide=True)
+        for f, s in zip(full, short):
+            assert (failed(f), slid(f), f.eta) == (failed(s), slid(s), s.eta)
+            if not slid(f):
+                assert _same(f, s) == []
+            else:
+                assert not s.stopped and s.braking_time_s is None and f.stopped
+        figures = evaluate_cases(agent, cases, "HSBrake-v0")
+        expected = {"over_limit_pct": [[None if failed(r) else r.over_limit_pct] for r in full],
+                    "eta": [[r.eta] for r in full], "slid": [[slid(r)] for r in full]}
+        assert {k: figures[k] for k in expected} == expected
+        seen_slide = seen_slide or any(slid(r) for r in full)
+    assert seen_slide                                   # the full torque slides: the short path was exercised

@@ -89,7 +89,36 @@ def test_the_page_is_regenerated_identically(tmp_path):
         load_entries(data)
 
 
+def _committed_summary() -> dict:
+    committed = json.loads((DATA.parent / "summary.json").read_text())
+    return {k: {**v, "profile": {}} for k, v in committed.items()}
+
+
+def test_the_committed_page_and_the_readme_agree_with_the_committed_reports():
+    """Every figure of docs/results/summary.json that no bootstrap makes (IQMs, failure rates, worst runs, per-seed
+    means, the probabilities of improvement) recomputed from the committed reports, and the page and the README's
+    block rendered from summary.json; the bootstrap CIs are recomputed in the slow test below (their 2000 resamples
+    take minutes)."""
+    from agents.results import _order_rows
+
+    entries, suites = load_entries(DATA)
+    fresh = summarise(entries, suites, reps=100)
+    _order_rows(fresh, entries)
+    committed = _committed_summary()
+    assert list(fresh) == list(committed)
+    for key in fresh:
+        assert [r["entry"] for r in fresh[key]["rows"]] == [r["entry"] for r in committed[key]["rows"]]
+        for a, b in zip(fresh[key]["rows"], committed[key]["rows"]):
+            for field in ("kind", "runs", "iqm_eta", "failure_rate", "worst_run_eta", "median_over_limit_pct", "seeds"):
+                assert a[field] == pytest.approx(b[field], abs=0) if a[field] is not None else b[field] is None, field
+            assert {k: v[0] for k, v in a["improvement"].items()} == {k: v[0] for k, v in b["improvement"].items()}
+    assert PAGE.read_text() == render_page(entries, committed)
+    assert readme_table(committed).strip() in (ROOT / "README.md").read_text()
+
+
+@pytest.mark.slow
 def test_the_committed_page_and_the_readme_come_from_the_committed_reports():
+    """The whole summary, bootstrap CIs included (2000 resamples, seeded), recomputed from the reports."""
     entries, suites = load_entries(DATA)
     summary = summarise(entries, suites)
     from agents.results import _order_rows

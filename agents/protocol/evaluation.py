@@ -18,6 +18,7 @@ import numpy as np
 
 from brake_env.env import unbatch_infos
 from brake_env.env_config import EnvConfig
+from brake_env.layout import W_SLIDE_ONSET
 from brake_env.limits import PeakAdhesionBatch, adhesion_limit
 from brake_env.vector_env import HSBrakeVectorEnv, batch_groups
 from brake_env.wsp_env import HSBrakeWSPVectorEnv, WSPEnvConfig
@@ -173,27 +174,32 @@ def _vector_class(config: EnvConfig) -> type:
 
 
 def run_episodes(episodes: list[tuple[Any, Any, int]], record_every: int = 5, measure: bool = True,
-                 num_threads: int | None = None, on_result=None) -> list[EpisodeResult]:
+                 num_threads: int | None = None, on_result=None, stop_on_slide: bool = False) -> list[EpisodeResult]:
     """Every episode of ``episodes`` ((agent, EnvConfig, seed) each) stepped in one batch: the episodes whose configs
     one vector env can hold (:func:`brake_env.vector_env.batch_groups`) share one
     :class:`~brake_env.vector_env.HSBrakeVectorEnv` (autoreset disabled), and each agent predicts once per control
     step for all its episodes of that batch (its rows; an agent's rows keep their order). An ended episode leaves
     the batch. The results are those of :func:`run_episode` on each episode alone, bit for bit (tested), given
     agents whose rows do not depend on each other (SB3's ``predict`` with a torch policy does not guarantee it;
-    the shipped agents do, :mod:`agents.rl.policy_net`). ``on_result(i, result)`` is called as episode i ends."""
+    the shipped agents do, :mod:`agents.rl.policy_net`). ``on_result(i, result)`` is called as episode i ends.
+    ``stop_on_slide``: an episode ends at its first slide (a wheel locked for the sliding duration above the
+    cut-off), which already makes it a failure with eta 0: its result is the episode up to there (not stopped,
+    no distance), and the batch stops paying for a stop that may run on to its time limit. The failure flags,
+    eta and the distances of every other episode are those of the full run (the protocol's validation uses it)."""
     results: list[EpisodeResult | None] = [None] * len(episodes)
     configs = [config for _, config, _ in episodes]
     for group in batch_groups(configs):
         venv = _vector_class(configs[group[0]])(configs=[configs[i] for i in group], autoreset_mode="disabled",
                                                 prewarm=False, num_threads=num_threads)
         try:
-            _run_group(venv, [episodes[i] for i in group], group, results, record_every, measure, on_result)
+            _run_group(venv, [episodes[i] for i in group], group, results, record_every, measure, on_result,
+                       stop_on_slide)
         finally:
             venv.close()
     return results
 
 
-def _run_group(venv, episodes, index, results, record_every, measure, on_result) -> None:
+def _run_group(venv, episodes, index, results, record_every, measure, on_result, stop_on_slide=False) -> None:
     n = venv.num_envs
     obs, infos = venv.reset(seed=[seed for _, _, seed in episodes])
     reset_infos = unbatch_infos(infos, n)
@@ -224,7 +230,16 @@ def _run_group(venv, episodes, index, results, record_every, measure, on_result)
         returns[stepped] += rewards[stepped]
         ended = (terminated | truncated)[stepped]
         meter.step(stepped, {k: infos[k][stepped] for k in _METER_KEYS}, ended)
-        for row in stepped[ended]:
+        finished = stepped[ended]
+        if stop_on_slide:
+            onset = venv.batch.state["wh"][:n, W_SLIDE_ONSET, :]
+            slid_now = np.flatnonzero(live & ~np.isin(np.arange(n), finished) & (onset >= 0.0).any(axis=1))
+            if slid_now.size:
+                mask = np.zeros(n, dtype=np.bool_)
+                mask[slid_now] = True
+                venv.retire(mask)
+                finished = np.concatenate([finished, slid_now])
+        for row in finished:
             live[row] = False
             agent, _, seed = episodes[row]
             res = meter.result(row, getattr(agent, "name", type(agent).__name__), seed,

@@ -38,7 +38,8 @@ def evaluate_cases(agent, cases, env_id: str | None = None) -> dict[str, Any]:
     :class:`~agents.protocol.suites.Case`), every case in one batch (:func:`agents.protocol.evaluation.run_episodes`:
     the scores of one episode at a time, bit for bit); per group, in case order, the distances over the
     adhesion limit (%, None for a failed episode), the adhesion utilisations eta (0 for a failed one) and
-    which episodes slid."""
+    which episodes slid. An episode ends at its first slide (``stop_on_slide``): its figures are those of the
+    full episode, which a slide has already failed."""
     from .evaluation import env_config_for, run_episodes
     from .scores import failed, slid
 
@@ -46,7 +47,7 @@ def evaluate_cases(agent, cases, env_id: str | None = None) -> dict[str, Any]:
         env_id, cases = env_id or cases.env_id, list(cases.cases)
     env_id = env_id or ENV_ID
     episodes = [(agent, env_config_for(env_id, case.env), case.seed) for case in cases]
-    results = run_episodes(episodes, record_every=10**9, measure=False)
+    results = run_episodes(episodes, record_every=10**9, measure=False, stop_on_slide=True)
     out: dict[str, dict[str, list]] = {"over_limit_pct": {}, "eta": {}, "slid": {}}
     for case, r in zip(cases, results):
         out["over_limit_pct"].setdefault(case.group, []).append(None if failed(r) else r.over_limit_pct)
