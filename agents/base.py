@@ -26,6 +26,19 @@ def bound_batch(agent: Any, observation, dtype) -> tuple[np.ndarray, bool]:
     return (obs[None] if single else obs), single
 
 
+def restart_memory(agent: Any, state: Any, n: int, episode_start) -> dict[str, np.ndarray]:
+    """A rule-based controller's memory for a batch of ``n`` rows: ``agent.initial_memory(n)`` when ``state`` is
+    not a memory of n rows, else ``state`` with the rows of ``episode_start`` restarted, in place."""
+    if not (isinstance(state, dict) and all(np.shape(v)[:1] == (n,) for v in state.values())):
+        return agent.initial_memory(n)
+    if episode_start is not None:
+        starts = np.broadcast_to(np.atleast_1d(np.asarray(episode_start, dtype=bool)), (n,))
+        if starts.any():
+            for key, value in agent.initial_memory(n).items():
+                state[key][starts] = value[starts]
+    return state
+
+
 class Agent(ABC):
     """Anything with SB3's predict signature; ``name`` labels it in tables."""
 
@@ -73,15 +86,7 @@ class Controller(Agent):
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         batch, single = bound_batch(self, observation, np.float64)
-        n = batch.shape[0]
-        if not (isinstance(state, dict) and all(np.shape(v)[:1] == (n,) for v in state.values())):
-            state = self.initial_memory(n)
-        elif episode_start is not None:
-            starts = np.broadcast_to(np.atleast_1d(np.asarray(episode_start, dtype=bool)), (n,))
-            if starts.any():
-                fresh = self.initial_memory(n)
-                for key, value in fresh.items():
-                    state[key][starts] = value[starts]
+        state = restart_memory(self, state, batch.shape[0], episode_start)
         decoded = self.env.decode_observation(batch)
         actions = self.env.torque_to_action(self.torques(decoded, state))
         return (actions[0] if single else actions), state

@@ -255,15 +255,7 @@ class HSBrakeEnv(gym.Env):
         if self.observe_train_speed:
             names.append(("train_speed", 1, 0.0, 2.0))
         names += [("contact_force", 4, 0.0, CONTACT_FORCE_MAX), ("torque", 4, 0.0, 1.0), ("deceleration", 1, -1.0, 2.0)]
-        self.observation_structure: dict[str, slice] = {}
-        low, high, k = [], [], 0
-        for name, n, lo_b, hi_b in names:
-            self.observation_structure[name] = slice(k, k + n)
-            low += [lo_b] * n
-            high += [hi_b] * n
-            k += n
-        self._obs_low = np.array(low, dtype=np.float32)
-        self._obs_high = np.array(high, dtype=np.float32)
+        k = self._lay_out(names)
         # physical units -> observation: per-slice scale and nominal noise
         scale = np.empty(k)
         noise = np.empty(k)
@@ -280,6 +272,20 @@ class HSBrakeEnv(gym.Env):
         self._noise_std = self.sensor_noise * noise
         self._obs_buffer = np.empty(k)
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+
+    def _lay_out(self, names: list[tuple[str, int, float, float]]) -> int:
+        """``observation_structure`` and the float32 bounds from (name, size, low, high) slices in order; the
+        observation's length."""
+        self.observation_structure: dict[str, slice] = {}
+        low, high, k = [], [], 0
+        for name, n, lo_b, hi_b in names:
+            self.observation_structure[name] = slice(k, k + n)
+            low += [lo_b] * n
+            high += [hi_b] * n
+            k += n
+        self._obs_low = np.array(low, dtype=np.float32)
+        self._obs_high = np.array(high, dtype=np.float32)
+        return k
 
     def episode_config(self) -> EnvConfig:
         """The config that rebuilds the current episode's scenario exactly: this env's, with the initial speed,

@@ -48,21 +48,22 @@ class WSPConfig:
     """The train's WSP hardware (docs/physics.md, "Wheel-slide protection hardware") and the air term of the
     reward. Every value is validated by the hardware's own parameter class, the error naming the keyword."""
 
-    teeth: int = 100
-    clock_hz: float = 1e6
-    jitter_s: float = 2e-6
-    pitch_error: float = 0.003
-    speed_timeout_s: float = 0.5
-    accelerometer_noise_mps2: float = 0.02
-    accelerometer_bias_mps2: float = 0.02
+    # the defaults are the hardware classes' own (brake_env.wsp)
+    teeth: int = PhonicWheelParams.teeth
+    clock_hz: float = PhonicWheelParams.clock_hz
+    jitter_s: float = PhonicWheelParams.jitter_s
+    pitch_error: float = PhonicWheelParams.pitch_error
+    speed_timeout_s: float = PhonicWheelParams.timeout_s
+    accelerometer_noise_mps2: float = AccelerometerParams.noise_mps2
+    accelerometer_bias_mps2: float = AccelerometerParams.bias_mps2
     pressure_noise_bar: float = 0.01
-    demand_bar: float = 3.8
-    dead_time_s: float = 0.03
-    fill_time_constant_s: float = 0.25
-    vent_time_constant_s: float = 0.15
-    return_bar: float = 0.3
-    torque_per_bar_nm: float = 25e3 / 3.5
-    cylinder_volume_l: float = 2.0
+    demand_bar: float = CylinderParams.demand_bar
+    dead_time_s: float = CylinderParams.dead_time_s
+    fill_time_constant_s: float = CylinderParams.fill_time_constant_s
+    vent_time_constant_s: float = CylinderParams.vent_time_constant_s
+    return_bar: float = CylinderParams.return_bar
+    torque_per_bar_nm: float = CylinderParams.torque_per_bar_nm
+    cylinder_volume_l: float = CylinderParams.volume_l
     air_weight: float = 0.0
 
     def __post_init__(self) -> None:
@@ -201,15 +202,7 @@ class HSBrakeWSPEnv(HSBrakeEnv):
         if self.observe_train_speed:
             names.append(("train_speed", 1, 0.0, 2.0))
         names += [("pressure", 4, 0.0, 1.2), ("valve", 4, 0.0, 1.0), ("deceleration", 1, -1.0, 2.0)]
-        self.observation_structure = {}
-        low, high, k = [], [], 0
-        for name, n, lo_b, hi_b in names:
-            self.observation_structure[name] = slice(k, k + n)
-            low += [lo_b] * n
-            high += [hi_b] * n
-            k += n
-        self._obs_low = np.array(low, dtype=np.float32)
-        self._obs_high = np.array(high, dtype=np.float32)
+        self._lay_out(names)
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
 
     @property

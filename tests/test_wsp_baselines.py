@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import brake_env  # noqa: F401
-from agents.baselines.wsp_valves import (FILL, ClassicWSP, ClassicWSPParams, EstimatorParams, SlipPIValves,
+from agents.baselines.wsp_valves import (ClassicWSP, ClassicWSPParams, EstimatorParams, SlipPIValves,
                                          SpeedEstimator, load_classic_params)
 
 QUICK = {"track": "rigid", "irregularity": "smooth"}

@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import brake_env  # noqa: F401  (registers the ids)
 from brake_env.wsp import FILL, HOLD, VENT
-from brake_env.wsp_env import HSBrakeWSPEnv, HSBrakeWSPVectorEnv
+from brake_env.wsp_env import HSBrakeWSPVectorEnv
 
 # short stops for the tests: 25 m/s on the rigid track
 QUICK = {"initial_speed_mps": 15.0, "track": "rigid", "irregularity": "smooth"}

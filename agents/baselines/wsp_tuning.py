@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import itertools
-import math
 import shlex
 import sys
 import time
@@ -125,17 +125,13 @@ def _defaults() -> dict[str, float]:
 
 def _write_trials(path: Path, trials) -> None:
     names = list(SPACE)
-    lines = []
-    import io
-
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["trial", "mean_eta", *names, "wall_s"])
     for t in sorted(trials, key=lambda t: t.number):
         v = t.user_attrs["values"]
         w.writerow([t.number, f"{t.value:.6f}", *[f"{v[n]:.6g}" for n in names], f"{t.user_attrs['wall_s']:.1f}"])
-    lines.append(buf.getvalue())
-    atomic_write_text(path, "".join(lines))
+    atomic_write_text(path, buf.getvalue())
 
 
 def write_params(path: Path, best: dict[str, Any], command: str) -> None:

@@ -20,12 +20,13 @@ comes in.
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from ..base import Agent, bound_batch
+from ..base import Agent, bound_batch, restart_memory
 from .slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
 
 __all__ = ["EstimatorParams", "SpeedEstimator", "ValveController", "ClassicWSPParams", "ClassicWSP", "SlipPIValves",
@@ -117,20 +118,14 @@ class ValveController(Agent):
         """The wheels whose cylinders are below the return spring's pressure (no brake torque), (n, 4)."""
         return q["pressure_bar"] < self.cylinder.return_bar - 0.05
 
+    @abstractmethod
     def valves(self, q: dict[str, np.ndarray], m: dict[str, np.ndarray]) -> np.ndarray:
-        raise NotImplementedError
+        """Valve commands (n, 4) for a batch from its decoded observations; updates the memory ``m`` in place.
+        Row by row: no row's result may depend on another row."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         batch, single = bound_batch(self, observation, np.float64)
-        n = batch.shape[0]
-        if not (isinstance(state, dict) and all(np.shape(v)[:1] == (n,) for v in state.values())):
-            state = self.initial_memory(n)
-        elif episode_start is not None:
-            starts = np.broadcast_to(np.atleast_1d(np.asarray(episode_start, dtype=bool)), (n,))
-            if starts.any():
-                fresh = self.initial_memory(n)
-                for key, value in fresh.items():
-                    state[key][starts] = value[starts]
+        state = restart_memory(self, state, batch.shape[0], episode_start)
         actions = self.valves(self.env.decode_observation(batch), state).astype(np.int64)
         return (actions[0] if single else actions), state
 

@@ -170,7 +170,8 @@ def env_config_for(env_id: str, env_kwargs: dict[str, Any] | None = None):
 
 
 def _vector_class(config: EnvConfig) -> type:
-    return HSBrakeWSPVectorEnv if isinstance(config, WSPEnvConfig) else HSBrakeVectorEnv
+    """The vector env of a config's kind (the table above)."""
+    return next(vector for kind, vector in _ENTRY_POINTS.values() if type(config) is kind)
 
 
 def run_episodes(episodes: list[tuple[Any, Any, int]], record_every: int = 5, measure: bool = True,
