@@ -14,7 +14,7 @@ comes in.
   the train's; vent above the vent thresholds, hold above the hold thresholds or while the wheel spins back up,
   else re-apply in pulses (fill, then hold). Its parameters are tuned by search (:mod:`agents.baselines.wsp_tuning`).
 - :class:`SlipPIValves`: slip-pi's creep PI loop on the estimated speed; its torque is a target pressure, reached
-  by the valves (fill below it, vent above it, hold within a band).
+  by the valves (fill below it, vent above it, hold within a band of :data:`HOLD_BAND_BAR`).
 """
 
 from __future__ import annotations
@@ -30,10 +30,13 @@ from ..base import Agent, bound_batch, restart_memory
 from .slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
 
 __all__ = ["EstimatorParams", "SpeedEstimator", "ValveController", "ClassicWSPParams", "ClassicWSP", "SlipPIValves",
-           "load_classic_params", "VENT", "HOLD", "FILL"]
+           "load_classic_params", "VENT", "HOLD", "FILL", "HOLD_BAND_BAR"]
 
 VENT, HOLD, FILL = 0, 1, 2
 RELEASED_MARGIN_BAR = 0.05
+# slip-pi-valves' hold band: chosen on wsp-validation@1 among 0.05, 0.15, 0.3 and 0.5 bar (docs/wsp.md): a
+# narrow band chatters (four times the air of 0.3 bar) and lets the wheels slip together on low adhesion
+HOLD_BAND_BAR = 0.3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -231,7 +234,7 @@ class SlipPIValves(ValveController):
 
     name = "slip-pi-valves"
 
-    def __init__(self, target_creep: float = 0.02, band_bar: float = 0.05, estimator: SpeedEstimator | None = None) -> None:
+    def __init__(self, target_creep: float = 0.02, band_bar: float = HOLD_BAND_BAR, estimator: SpeedEstimator | None = None) -> None:
         super().__init__()
         if not (isinstance(target_creep, (int, float)) and 0.0 < target_creep < 0.5):
             raise ValueError(f"target_creep = {target_creep!r} is outside the allowed range (0, 0.5)")

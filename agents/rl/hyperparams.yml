@@ -231,9 +231,9 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   learned:
-    # development (no shipped version): PPO choosing one creep target for the four wheels for the valve loop of
-    # slip-pi-valves (action: wsp_creep_target, agents.rl.wsp_actions), from the train's own sensors; the time
-    # objective
+    # version 1.0 (the learned WSP; fresh block 400-404, docs/benchmark.md): PPO choosing one creep target for the
+    # four wheels for the valve loop of slip-pi-valves (action: wsp_creep_target, agents.rl.wsp_actions; its hold
+    # band 0.3 bar), from the train's own sensors; the time objective
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
