@@ -20,6 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from .protocol.scores import BOOTSTRAP_REPS, iqm_ci, probability_of_improvement
+from .results import Entry, _episode_matrix, _run_matrix
+from .results import load_entries as load_result_entries
+
 ROOT = Path(__file__).resolve().parents[1]
 REPORTS = ROOT / "docs" / "results" / "wsp"          # beside the HSBrake-v0 reports of agents.results
 PAGE = ROOT / "docs" / "wsp.md"
@@ -28,50 +32,119 @@ SUITE = "wsp@1"
 BEGIN, END = "<!-- wsp-tables -->", "<!-- /wsp-tables -->"
 TRACE_GROUP = "70 m/s dry to low"
 TRACE_AGENTS = ("wsp-tuned", "slip-pi-valves")
+REFERENCE = "wsp-tuned"                          # the learned WSP's goals are set against it
 
-__all__ = ["load_rows", "tables", "write_page", "trace", "draw_traces", "build_parser", "main"]
+__all__ = ["load_entries", "load_rows", "goal_groups", "figures", "tables", "write_page", "trace", "draw_traces", "build_parser", "main"]
+
+
+def load_entries(reports: Path = REPORTS, suite: str = SUITE) -> list[Entry]:
+    """Every entry of the committed reports of ``suite`` (``agents.results``' two kinds: each agent of
+    ``baselines/`` an entry of its own; any other folder a recipe, its ``entry.yml`` naming it and every agent of
+    its report one of its seeds), best IQM eta first."""
+    try:
+        entries, _ = load_result_entries(reports)
+    except FileNotFoundError:
+        entries = []
+    entries = [e for e in entries if suite in e.runs]
+    if not entries:
+        raise SystemExit(f"no {suite}.json under {reports}: run python -m agents.benchmark ... --suite wsp --out "
+                         f"{reports.relative_to(ROOT)}/baselines first")
+    return sorted(entries, key=lambda e: -figures(e)["iqm_eta"])
 
 
 def load_rows(reports: Path = REPORTS, suite: str = SUITE) -> list[dict[str, Any]]:
-    """Every agent row of every committed report of ``suite``, best IQM eta first."""
-    rows = []
-    for path in sorted(reports.glob(f"*/{suite}.json")):
-        report = json.loads(path.read_text())
-        rows += report["agents"]
-    if not rows:
-        raise SystemExit(f"no {suite}.json under {reports}: run python -m agents.benchmark ... --suite wsp --out "
-                         f"{reports.relative_to(ROOT)}/baselines first")
-    return sorted(rows, key=lambda r: -r["iqm_eta"])
+    """Every agent row (a baseline, or one seed of a recipe) of every committed report of ``suite``."""
+    return [row for e in load_entries(reports, suite) for row in e.runs[suite]]
 
 
-def _ci(row) -> str:
-    lo, hi = row["ci95_eta"]
+def goal_groups(groups: list[str]) -> list[str]:
+    """The low-adhesion and sudden-change groups, on which the learned WSP's goals are set: every group but the
+    dry reference."""
+    return [g for g in groups if not g.endswith(" dry")]
+
+
+def _groups(e: Entry, suite: str = SUITE) -> list[str]:
+    return list(dict.fromkeys(ep["group"] for ep in e.runs[suite][0]["episodes"]))
+
+
+def figures(e: Entry, only: list[str] | None = None, suite: str = SUITE, reps: int = BOOTSTRAP_REPS) -> dict[str, Any]:
+    """An entry's figures over the groups ``only`` (default all): IQM eta with its 95 % stratified bootstrap CI
+    (a baseline's rows its episodes; a recipe's its seeds, each the seed's mean eta over a group's episodes, as
+    docs/results.md has it), mean and worst eta, failure rate, the episodes that slid, air and valve actuations
+    per stop, the largest sliding energy of a wheel and the largest slip, over every seed's episodes."""
+    rows = e.runs[suite]
+    groups = [g for g in _groups(e, suite) if only is None or g in only]
+    scores = _episode_matrix(rows, groups) if e.kind == "baseline" else _run_matrix(rows, groups)
+    point, lo, hi = iqm_ci(scores, reps)
+    eps = [ep for row in rows for ep in row["episodes"] if ep["group"] in groups]
+    return {"iqm_eta": point, "ci95_eta": [lo, hi], "mean_eta": float(np.mean([ep["eta"] for ep in eps])),
+            "worst_eta": float(min(ep["eta"] for ep in eps)),
+            "failure_rate": float(np.mean([ep["failed"] for ep in eps])), "slid": int(sum(ep["slid"] for ep in eps)),
+            "mean_air_l": float(np.mean([ep["air_l"] for ep in eps])),
+            "mean_valve_actuations": float(np.mean([ep["valve_actuations"] for ep in eps])),
+            "max_sliding_energy_kj": float(max(ep["max_sliding_energy_kj"] for ep in eps)),
+            "max_slip": float(max(ep["max_slip"] for ep in eps)),
+            "episode_matrix": _episode_matrix(rows, groups),
+            "seeds": {row["agent"]: float(np.mean([ep["eta"] for ep in row["episodes"] if ep["group"] in groups]))
+                      for row in rows} if e.kind == "recipe" else {}}
+
+
+def _label(e: Entry) -> str:
+    return f"`{e.label()}` ({len(e.runs[SUITE])} seeds)" if e.kind == "recipe" else f"`{e.name}`"
+
+
+def _ci(f) -> str:
+    lo, hi = f["ci95_eta"]
     return f"[{lo:.3f}, {hi:.3f}]" if lo is not None and math.isfinite(lo) else "-"
 
 
-def tables(rows: list[dict[str, Any]]) -> str:
-    """The summary table and the per-group table (markdown)."""
+def tables(entries: list[Entry], reference: str = REFERENCE) -> str:
+    """The summary table, the goals' table (the low-adhesion and sudden-change groups) and the per-group table
+    (markdown)."""
+    groups = _groups(entries[0])
     out = ["| agent | IQM eta [95 % CI] | mean eta | worst eta | failed | air per stop (L) | valve actuations "
            "per stop | largest sliding energy of a wheel (kJ) | largest slip |",
            "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        out.append(f"| `{r['agent']}` | {r['iqm_eta']:.3f} {_ci(r)} | {r['mean_eta']:.3f} | {r['worst_eta']:.3f} | "
-                   f"{100 * r['failure_rate']:.0f} % | {r['mean_air_l']:.0f} | {r['mean_valve_actuations']:.0f} | "
-                   f"{r['max_sliding_energy_kj']:.0f} | {r['max_slip']:.3f} |")
-    groups = list(dict.fromkeys(e["group"] for e in rows[0]["episodes"]))
-    out += ["", "Per group (mean of its three episodes): eta, the stopping-distance extension against the adhesion "
-            "limit, and the air per stop.", "",
-            "| group | " + " | ".join(f"`{r['agent']}` eta / extension / air" for r in rows) + " |",
-            "|---|" + "---|" * len(rows)]
+    for e in entries:
+        f = figures(e)
+        out.append(f"| {_label(e)} | {f['iqm_eta']:.3f} {_ci(f)} | {f['mean_eta']:.3f} | {f['worst_eta']:.3f} | "
+                   f"{100 * f['failure_rate']:.0f} % | {f['mean_air_l']:.0f} | {f['mean_valve_actuations']:.0f} | "
+                   f"{f['max_sliding_energy_kj']:.0f} | {f['max_slip']:.3f} |")
+    goal = goal_groups(groups)
+    ref = next((e for e in entries if e.name == reference), None)
+    ref_matrix = figures(ref, goal)["episode_matrix"] if ref is not None else None
+    out += ["", f"On the low-adhesion and sudden-change groups ({len(goal)} of the {len(groups)}), where the learned "
+            f"WSP's goals lie: P(better than `{reference}`) is the probability that an episode of the agent uses "
+            f"more adhesion than one of `{reference}` on the same group (rliable, ties counting half).", "",
+            f"| agent | IQM eta [95 % CI] | mean eta | worst eta | slid | failed | air per stop (L) | "
+            f"P(better than `{reference}`) |", "|---|---|---|---|---|---|---|---|"]
+    for e in entries:
+        f = figures(e, goal)
+        if ref_matrix is not None and e.name != reference:
+            p, lo, hi = probability_of_improvement(f["episode_matrix"], ref_matrix)
+            poi = f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
+        else:
+            poi = "-"
+        out.append(f"| {_label(e)} | {f['iqm_eta']:.3f} {_ci(f)} | {f['mean_eta']:.3f} | {f['worst_eta']:.3f} | "
+                   f"{f['slid']} | {100 * f['failure_rate']:.0f} % | {f['mean_air_l']:.0f} | {poi} |")
+    recipes = [e for e in entries if e.kind == "recipe"]
+    for e in recipes:
+        seeds = figures(e, goal)["seeds"]
+        out += ["", f"`{e.label()}`, each seed's mean eta on those groups: "
+                + ", ".join(f"{Path(k).name} {v:.3f}" for k, v in seeds.items()) + "."]
+    out += ["", "Per group (mean of its episodes, every seed's for a recipe): eta, the stopping-distance extension "
+            "against the adhesion limit, and the air per stop.", "",
+            "| group | " + " | ".join(f"{_label(e)} eta / extension / air" for e in entries) + " |",
+            "|---|" + "---|" * len(entries)]
     for g in groups:
         cells = []
-        for r in rows:
-            eps = [e for e in r["episodes"] if e["group"] == g]
-            ext = [e["extension_pct"] for e in eps if e["extension_pct"] is not None]
+        for e in entries:
+            eps = [ep for row in e.runs[SUITE] for ep in row["episodes"] if ep["group"] == g]
+            ext = [ep["extension_pct"] for ep in eps if ep["extension_pct"] is not None]
             ext_s = f"{np.mean(ext):+.1f} %" if len(ext) == len(eps) else "did not stop"
-            fail = sum(e["failed"] for e in eps)
-            cells.append(f"{np.mean([e['eta'] for e in eps]):.3f} / {ext_s} / {np.mean([e['air_l'] for e in eps]):.0f} L"
-                         + (f" ({fail} failed)" if fail else ""))
+            fail = sum(ep["failed"] for ep in eps)
+            cells.append(f"{np.mean([ep['eta'] for ep in eps]):.3f} / {ext_s} / "
+                         f"{np.mean([ep['air_l'] for ep in eps]):.0f} L" + (f" ({fail} failed)" if fail else ""))
         out.append(f"| {g} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
@@ -108,7 +181,8 @@ def trace(agent_name: str, group: str = TRACE_GROUP) -> dict[str, np.ndarray]:
         obs, _, terminated, truncated, info = env.step(action)
         rec["t"].append(info["time_s"])
         rec["v"].append(info["speed_mps"])
-        rec["est"].append(float(state["est_v"][0]))
+        memory = state[0] if isinstance(state, tuple) else state       # a learned WSP: (loop memory, policy state)
+        rec["est"].append(float(memory["est_v"][0]))
         rec["wheel"].append(info["wheel_speed_rad_s"] * env.unwrapped.wheel_radius_m)
         rec["pressure"].append(info["pressure_bar"])
         rec["valve"].append(np.asarray(action))
@@ -164,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    page = write_page(tables(load_rows()))
+    page = write_page(tables(load_entries()))
     if args.check:
         if page != PAGE.read_text():
             print("docs/wsp.md's tables differ from the reports: run python -m agents.wsp_report")

@@ -134,9 +134,48 @@ def test_the_wsp_page_comes_from_its_committed_reports():
     from agents import wsp_report
 
     assert wsp_report.main(["--check"]) == 0
-    rows = wsp_report.load_rows()
     text = wsp_report.PAGE.read_text()
-    for row in rows:
-        assert f"| `{row['agent']}` | {row['iqm_eta']:.3f}" in text
+    for row in wsp_report.load_rows():
         assert {"mean_air_l", "mean_valve_actuations", "max_sliding_energy_kj", "max_slip"} <= set(row)
+    for e in wsp_report.load_entries():
+        label = f"`{e.label()}` ({len(e.runs['wsp@1'])} seeds)" if e.kind == "recipe" else f"`{e.name}`"
+        assert f"| {label} | {wsp_report.figures(e)['iqm_eta']:.3f}" in text
     assert (wsp_report.FIGURES / "trace_wsp-tuned.png").exists()
+
+
+def test_the_wsp_report_scores_a_recipe_over_its_seeds_and_the_goals_on_the_low_adhesion_groups(tmp_path):
+    """agents.wsp_report on synthetic reports: a baseline's IQM is over its episodes, a recipe's over its seeds'
+    group means (as docs/results.md); the goals' table leaves the dry groups out; each seed's figure is listed."""
+    from agents import wsp_report
+    from agents.protocol.scores import iqm_ci
+
+    groups = ["50 m/s dry", "50 m/s low", "50 m/s dry to low"]
+    rng = np.random.default_rng(0)
+
+    def episode(group, eta, air):
+        return {"group": group, "seed": 0, "eta": eta, "failed": False, "slid": False, "stopped": True,
+                "braking_distance_m": 1.0, "limit_distance_m": eta, "over_limit_pct": 100 * (1 / eta - 1),
+                "extension_pct": 100 * (1 / eta - 1), "air_l": air, "valve_actuations": 10,
+                "sliding_energy_kj": [1.0] * 4, "max_sliding_energy_kj": 1.0, "max_slip": 0.1}
+
+    def report(folder, agents):
+        rows = [{"agent": name, "means": name, "iqm_eta": 0.0, "episodes": [episode(g, eta, 100.0) for g, eta in eps]}
+                for name, eps in agents.items()]
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "wsp@1.json").write_text(json.dumps(
+            {"suite": "wsp@1", "fingerprint": "f", "env_id": "HSBrakeWSP-v0", "episodes": 6, "agents": rows}))
+
+    base = [(g, float(rng.uniform(0.8, 0.9))) for g in groups for _ in range(2)]
+    seeds = {f"runs/x/seed_{s}": [(g, float(rng.uniform(0.85, 0.99))) for g in groups for _ in range(2)] for s in range(4)}
+    report("baselines", {"wsp-tuned": base})
+    report("learned", seeds)
+    (tmp_path / "learned" / "entry.yml").write_text("name: wsp-learned\nrecipe: r\nseeds: 0-3\ndevelopment: false\n")
+    entries = {e.name: e for e in wsp_report.load_entries(tmp_path)}
+    run_means = np.array([[np.mean([eta for g2, eta in eps if g2 == g]) for g in groups] for eps in seeds.values()])
+    assert wsp_report.figures(entries["wsp-learned"])["iqm_eta"] == iqm_ci(run_means)[0]
+    assert wsp_report.figures(entries["wsp-tuned"])["iqm_eta"] == iqm_ci(np.array([[e for g2, e in base if g2 == g] for g in groups]).T)[0]
+    goal = wsp_report.figures(entries["wsp-learned"], wsp_report.goal_groups(groups))
+    assert wsp_report.goal_groups(groups) == groups[1:]
+    assert goal["mean_eta"] == pytest.approx(np.mean([eta for eps in seeds.values() for g, eta in eps if g != groups[0]]))
+    text = wsp_report.tables(list(entries.values()))
+    assert "`wsp-learned` (4 seeds)" in text and "seed_3" in text and "P(better than `wsp-tuned`)" in text
