@@ -462,7 +462,13 @@ def test_the_shipped_learned_agent_loads_by_name_and_speaks_torques():
     assert r.agent == "learned" and r.stopped and max(r.locked_duration_s) == 0.0
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "learned"])
+# the shipped names: (algo, env id, a short episode's env) of each
+SHIPPED = {"ppo": ("ppo", "HSBrake-v0", "HSBrakeFast-v0"), "sac": ("sac", "HSBrake-v0", "HSBrakeFast-v0"),
+           "learned": ("learned", "HSBrake-v0", "HSBrakeFast-v0"),
+           "wsp-learned": ("learned", "HSBrakeWSP-v0", "HSBrakeWSP-v0")}
+
+
+@pytest.mark.parametrize("name", list(SHIPPED))
 def test_the_manifest_names_each_agents_best_validation_seed_and_its_chosen_checkpoint(name):
     """The manifest's shipped seed is the best of its seeds on validation (the test set plays no part), its
     checkpoint is that seed's validation choice, and the name loads it and speaks torques."""
@@ -473,7 +479,7 @@ def test_the_manifest_names_each_agents_best_validation_seed_and_its_chosen_chec
     scores = {}
     for seed, run in zip(entry.seeds, entry.seed_folders):
         cfg = yaml.safe_load((run / "config.yml").read_text())
-        assert cfg["algo"] == name
+        assert (cfg["algo"], cfg["env"]) == SHIPPED[name][:2]
         best = json.loads((run / "eval" / "validation.json").read_text())["best"]
         assert (run / "eval" / best["model"]).exists()
         scores[seed] = best["mean_over_limit_pct"]
@@ -481,13 +487,13 @@ def test_the_manifest_names_each_agents_best_validation_seed_and_its_chosen_chec
     best = json.loads((ROOT / "agents" / "policies" / entry.shipped / "eval" / "validation.json").read_text())["best"]
     assert entry.checkpoint == f"eval/{best['model']}"
     agent = make_agent(name)
-    env = gym.make("HSBrakeFast-v0", initial_speed_mps=30.0)
+    env = gym.make(SHIPPED[name][2], initial_speed_mps=30.0)
     obs, _ = env.reset(seed=0)
     action, _ = agent.bind(env).predict(obs)
     assert env.action_space.contains(action) and agent.name == name
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "learned"])
+@pytest.mark.parametrize("name", list(SHIPPED))
 def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
     """The committed run folders are the recipe of agents/rl/hyperparams.yml, key for key (the README's training
     command retrains them), the seeds of one agent share one budget, and each keeps only what a reader needs:
@@ -496,14 +502,15 @@ def test_every_shipped_seed_was_trained_with_the_recipe_in_hyperparams(name):
     from agents.registry import shipped_agents
 
     entry = shipped_agents()[name]
-    recipe = yaml.safe_load((ROOT / "agents" / "rl" / "hyperparams.yml").read_text())["HSBrake-v0"][name]
+    algo, env_id, _ = SHIPPED[name]
+    recipe = yaml.safe_load((ROOT / "agents" / "rl" / "hyperparams.yml").read_text())[env_id][algo]
     configs = [yaml.safe_load((run / "config.yml").read_text()) for run in entry.seed_folders]
     assert configs and all(cfg["hyperparameters"] == recipe for cfg in configs)
     assert len({cfg["timesteps"] for cfg in configs}) == 1 and len({cfg["seed"] for cfg in configs}) == len(configs)
     for run, cfg in zip(entry.seed_folders, configs):
         command = (run / "command.txt").read_text().strip()
         assert command.startswith("python train.py ") and "/work" not in command and " /" not in command
-        assert f"--seed {cfg['seed']}" in command and f"--algo {name}" in command
+        assert f"--seed {cfg['seed']}" in command and f"--algo {algo}" in command and f"--env {env_id}" in command
         commit = (run / "commit.txt").read_text().strip()
         assert len(commit) == 40 and "uncommitted" not in commit
         best = json.loads((run / "eval" / "validation.json").read_text())["best"]["model"]
