@@ -128,3 +128,41 @@ def test_the_loop_columns_and_the_recipe_checks():
         make_training_env("HSBrakeWSP-v0", cfg, seed=0, training=True)
     with pytest.raises(ValueError, match="not a WSP env"):
         make_training_env("HSBrake-v0", {"action": "wsp_creep_target", "n_envs": 1}, seed=0, training=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["learned", "sac"])
+def test_the_wsp_recipes_train_end_to_end_and_reload_as_valve_agents(tmp_path, algo):
+    """[HSBrakeWSP-v0][learned] (the shipped learned WSP's recipe) and [HSBrakeWSP-v0][sac], a few hundred steps on
+    the full env: the run validates on wsp-validation@1 and reloads as a valve agent whose loop is slip-pi-valves'
+    (its hold band), speaking int64 valve commands the env accepts."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from agents.baselines.wsp_valves import HOLD_BAND_BAR
+    from agents.rl.loading import load
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / algo
+    extra = ["--set", "batch_size=64", "--set", "learning_starts=128"] if algo == "sac" else ["--set", "n_steps=32",
+                                                                                               "--set", "batch_size=64"]
+    cmd = [sys.executable, "train.py", "--algo", algo, "--env", "HSBrakeWSP-v0", "--timesteps", "512", "--seed", "0",
+           "--out", str(out), "--no-progress", "--set", "n_envs=4", *extra,
+           "--set", "protocol={eval_freq: 256, suite: wsp-validation@1, validation: 1, restore_rng: true}"]
+    res = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=1200)
+    assert res.returncode == 0, res.stderr[-3000:]
+    val = json.loads((out / "eval" / "validation.json").read_text())
+    assert val["suite"] == "wsp-validation@1" and val["best"] is not None and len(val["eta"][0]) == 1
+    agent = load(out)
+    env = gym.make("HSBrakeWSP-v0", **QUICK, initial_speed_mps=20.0)
+    agent.bind(env)
+    assert isinstance(agent, WSPCreepTargetAgent) and agent.loop.loop.band == HOLD_BAND_BAR
+    obs, _ = env.reset(seed=0)
+    state, start = None, True
+    for _ in range(20):
+        action, state = agent.predict(obs, state, np.array([start]))
+        start = False
+        assert action.dtype == np.int64 and env.action_space.contains(action)
+        obs, *_ = env.step(action)
