@@ -31,7 +31,7 @@ FIGURES = ROOT / "docs" / "wsp"
 SUITE = "wsp@1"
 BEGIN, END = "<!-- wsp-tables -->", "<!-- /wsp-tables -->"
 TRACE_GROUP = "70 m/s dry to low"
-TRACE_AGENTS = ("wsp-tuned", "slip-pi-valves")
+TRACE_AGENTS = ("wsp-tuned", "slip-pi-valves", "wsp-learned")
 REFERENCE = "wsp-tuned"                          # the learned WSP's goals are set against it
 
 __all__ = ["load_entries", "load_rows", "goal_groups", "figures", "tables", "write_page", "trace", "draw_traces", "build_parser", "main"]

@@ -1,9 +1,10 @@
 # The shipped learned agents: for each name, its recipe, every seed trained with it (run folders under
 # agents/policies/), the seed the name loads (the best on the recipe's validation suite; the test suites play no
 # part in the choice) and that seed's validation-chosen checkpoint. agents.registry reads this file. Every name's
-# seeds are its fresh block (docs/benchmark.md); learned/seed_0-4 (version 0.5), ppo/seed_0-2 (version 1.0) and
-# sac/seed_0-2 (version 1.2) are development seeds, kept for the figures docs/learning/aggregate.txt quotes. The
-# checkpoints are slim (agents.rl.checkpoints.slim_model: no optimizer moments).
+# seeds are its fresh block (docs/benchmark.md); wsp-learned drives HSBrakeWSP-v0's valves. learned/seed_0-4
+# (version 0.5), ppo/seed_0-2 (version 1.0) and sac/seed_0-2 (version 1.2) are development seeds, kept for the
+# figures docs/learning/aggregate.txt quotes. The checkpoints are slim (agents.rl.checkpoints.slim_model: no
+# optimizer moments).
 learned:
   recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.6"
   seeds: [learned/seed_100, learned/seed_101, learned/seed_102, learned/seed_103, learned/seed_104, learned/seed_105,
@@ -20,3 +21,8 @@ sac:
   seeds: [sac/seed_300, sac/seed_301, sac/seed_302, sac/seed_303, sac/seed_304]
   shipped: sac/seed_304
   checkpoint: eval/model_200000_steps.zip
+wsp-learned:
+  recipe: "[HSBrakeWSP-v0][learned] in agents/rl/hyperparams.yml, version 1.0"
+  seeds: [wsp-learned/seed_400, wsp-learned/seed_401, wsp-learned/seed_402, wsp-learned/seed_403, wsp-learned/seed_404]
+  shipped: wsp-learned/seed_403
+  checkpoint: eval/model_125120_steps.zip
