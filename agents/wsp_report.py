@@ -4,8 +4,9 @@ from the committed benchmark reports of the ``wsp`` suite.
 It reads every ``docs/results/wsp/*/wsp@1.json`` (written by ``python -m agents.benchmark AGENT ... --suite
 wsp --out docs/results/wsp/baselines``), replaces the block between ``<!-- wsp-tables -->`` and
 ``<!-- /wsp-tables -->`` of docs/wsp.md with the summary and the per-group tables, and draws the traces of one
-episode per baseline (``docs/wsp/trace_AGENT.png``: train speed, the estimate and the wheels; cylinder
-pressures and valve commands), the kind of record a WSP supplier shows from a test run. ``--check`` exits 1 when
+episode per agent of :data:`TRACE_AGENTS` (``docs/wsp/trace_AGENT.png``: train speed, the estimate and the wheels;
+cylinder pressures and valve commands), the kind of record a WSP supplier shows from a test run, and a learned
+recipe's validation curve over its seeds (``docs/wsp/learning_curves.png``). ``--check`` exits 1 when
 docs/wsp.md's tables differ from what the reports give (a test runs it).
 """
 
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .protocol.scores import BOOTSTRAP_REPS, iqm_ci, probability_of_improvement
-from .results import Entry, _episode_matrix, _run_matrix
+from .results import Entry, _curves, _episode_matrix, _plot_curves, _run_matrix
 from .results import load_entries as load_result_entries
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,6 +133,13 @@ def tables(entries: list[Entry], reference: str = REFERENCE) -> str:
         seeds = figures(e, goal)["seeds"]
         out += ["", f"`{e.label()}`, each seed's mean eta on those groups: "
                 + ", ".join(f"{Path(k).name} {v:.3f}" for k, v in seeds.items()) + "."]
+        for name, c in _curves([e], BOOTSTRAP_REPS).items():
+            out += ["", f"`{name}`'s learning curve: the IQM over its seeds of the validation eta "
+                    f"(`wsp-validation@1`, 8 stops), 95 % CI.", "",
+                    "| env steps | " + " | ".join(str(t) for t in c["timesteps"]) + " |",
+                    "|---|" + "---|" * len(c["timesteps"]),
+                    "| IQM eta | " + " | ".join(f"{v:.3f}" for v in c["iqm"]) + " |",
+                    "| 95 % CI | " + " | ".join(f"[{lo:.3f}, {hi:.3f}]" for lo, hi in zip(c["ci_low"], c["ci_high"])) + " |"]
     out += ["", "Per group (mean of its episodes, every seed's for a recipe): eta, the stopping-distance extension "
             "against the adhesion limit, and the air per stop.", "",
             "| group | " + " | ".join(f"{_label(e)} eta / extension / air" for e in entries) + " |",
@@ -249,6 +257,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {PAGE.relative_to(ROOT)}")
     if not args.no_figures:
         for path in draw_traces():
+            print(f"wrote {path.relative_to(ROOT)}")
+        curves = _curves(load_entries(), BOOTSTRAP_REPS)
+        if curves:
+            path = _plot_curves(curves, FIGURES / "learning_curves.png")
             print(f"wrote {path.relative_to(ROOT)}")
     return 0
 
