@@ -20,7 +20,9 @@ import argparse
 import csv
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -200,6 +202,10 @@ def write_outputs(args: argparse.Namespace, results: list, rows: list[dict[str, 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C (SIGINT) ends the job keeping the finished episodes, also where the job was started in the
+        # background by a shell, which starts it with SIGINT ignored
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     sys.path.insert(0, str(ROOT))
     from tqdm import tqdm
 
