@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .protocol.scores import BOOTSTRAP_REPS, iqm_ci, probability_of_improvement
+from .protocol.scores import BOOTSTRAP_REPS, iqm, iqm_ci, probability_of_improvement
 from .results import Entry, _curves, _episode_matrix, _plot_curves, _run_matrix
 from .results import load_entries as load_result_entries
 
@@ -50,7 +50,7 @@ def load_entries(reports: Path = REPORTS, suite: str = SUITE) -> list[Entry]:
     if not entries:
         raise SystemExit(f"no {suite}.json under {reports}: run python -m agents.benchmark ... --suite wsp --out "
                          f"{reports.relative_to(ROOT)}/baselines first")
-    return sorted(entries, key=lambda e: -figures(e)["iqm_eta"])
+    return sorted(entries, key=lambda e: -iqm(_scores(e, _groups(e, suite), suite)))
 
 
 def load_rows(reports: Path = REPORTS, suite: str = SUITE) -> list[dict[str, Any]]:
@@ -68,6 +68,13 @@ def _groups(e: Entry, suite: str = SUITE) -> list[str]:
     return list(dict.fromkeys(ep["group"] for ep in e.runs[suite][0]["episodes"]))
 
 
+def _scores(e: Entry, groups: list[str], suite: str = SUITE) -> np.ndarray:
+    """The rows the IQM is taken over: a baseline's episodes, a recipe's seeds (each its mean eta over a group's
+    episodes), by group."""
+    rows = e.runs[suite]
+    return _episode_matrix(rows, groups) if e.kind == "baseline" else _run_matrix(rows, groups)
+
+
 def figures(e: Entry, only: list[str] | None = None, suite: str = SUITE, reps: int = BOOTSTRAP_REPS) -> dict[str, Any]:
     """An entry's figures over the groups ``only`` (default all): IQM eta with its 95 % stratified bootstrap CI
     (a baseline's rows its episodes; a recipe's its seeds, each the seed's mean eta over a group's episodes, as
@@ -75,8 +82,7 @@ def figures(e: Entry, only: list[str] | None = None, suite: str = SUITE, reps: i
     per stop, the largest sliding energy of a wheel and the largest slip, over every seed's episodes."""
     rows = e.runs[suite]
     groups = [g for g in _groups(e, suite) if only is None or g in only]
-    scores = _episode_matrix(rows, groups) if e.kind == "baseline" else _run_matrix(rows, groups)
-    point, lo, hi = iqm_ci(scores, reps)
+    point, lo, hi = iqm_ci(_scores(e, groups, suite), reps)
     eps = [ep for row in rows for ep in row["episodes"] if ep["group"] in groups]
     return {"iqm_eta": point, "ci95_eta": [lo, hi], "mean_eta": float(np.mean([ep["eta"] for ep in eps])),
             "worst_eta": float(min(ep["eta"] for ep in eps)),
@@ -99,28 +105,33 @@ def _ci(f) -> str:
     return f"[{lo:.3f}, {hi:.3f}]" if lo is not None and math.isfinite(lo) else "-"
 
 
-def tables(entries: list[Entry], reference: str = REFERENCE) -> str:
-    """The summary table, the goals' table (the low-adhesion and sudden-change groups) and the per-group table
-    (markdown)."""
+def tables(entries: list[Entry], reference: str = REFERENCE, curves: dict[str, dict[str, list]] | None = None) -> str:
+    """The summary table, the goals' table (the low-adhesion and sudden-change groups), each recipe's seeds and
+    learning curve (``curves``: ``agents.results._curves`` of the entries, computed here if not given) and the
+    per-group table (markdown)."""
     groups = _groups(entries[0])
+    goal = goal_groups(groups)
+    whole = {e.label(): figures(e) for e in entries}
+    on_goal = {e.label(): figures(e, goal) for e in entries}
+    if curves is None:
+        curves = _curves(entries, BOOTSTRAP_REPS)
     out = ["| agent | IQM eta [95 % CI] | mean eta | worst eta | failed | air per stop (L) | valve actuations "
            "per stop | largest sliding energy of a wheel (kJ) | largest slip |",
            "|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
-        f = figures(e)
+        f = whole[e.label()]
         out.append(f"| {_label(e)} | {f['iqm_eta']:.3f} {_ci(f)} | {f['mean_eta']:.3f} | {f['worst_eta']:.3f} | "
                    f"{100 * f['failure_rate']:.0f} % | {f['mean_air_l']:.0f} | {f['mean_valve_actuations']:.0f} | "
                    f"{f['max_sliding_energy_kj']:.0f} | {f['max_slip']:.3f} |")
-    goal = goal_groups(groups)
     ref = next((e for e in entries if e.name == reference), None)
-    ref_matrix = figures(ref, goal)["episode_matrix"] if ref is not None else None
+    ref_matrix = on_goal[ref.label()]["episode_matrix"] if ref is not None else None
     out += ["", f"On the low-adhesion and sudden-change groups ({len(goal)} of the {len(groups)}), where the learned "
             f"WSP's goals lie: P(better than `{reference}`) is the probability that an episode of the agent uses "
             f"more adhesion than one of `{reference}` on the same group (rliable, ties counting half).", "",
             f"| agent | IQM eta [95 % CI] | mean eta | worst eta | slid | failed | air per stop (L) | "
             f"P(better than `{reference}`) |", "|---|---|---|---|---|---|---|---|"]
     for e in entries:
-        f = figures(e, goal)
+        f = on_goal[e.label()]
         if ref_matrix is not None and e.name != reference:
             p, lo, hi = probability_of_improvement(f["episode_matrix"], ref_matrix)
             poi = f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
@@ -130,10 +141,11 @@ def tables(entries: list[Entry], reference: str = REFERENCE) -> str:
                    f"{f['slid']} | {100 * f['failure_rate']:.0f} % | {f['mean_air_l']:.0f} | {poi} |")
     recipes = [e for e in entries if e.kind == "recipe"]
     for e in recipes:
-        seeds = figures(e, goal)["seeds"]
+        seeds = on_goal[e.label()]["seeds"]
         out += ["", f"`{e.label()}`, each seed's mean eta on those groups: "
                 + ", ".join(f"{Path(k).name} {v:.3f}" for k, v in seeds.items()) + "."]
-        for name, c in _curves([e], BOOTSTRAP_REPS).items():
+        if e.label() in curves:
+            name, c = e.label(), curves[e.label()]
             out += ["", f"`{name}`'s learning curve: the IQM over its seeds of the validation eta "
                     f"(`wsp-validation@1`, 8 stops), 95 % CI.", "",
                     "| env steps | " + " | ".join(str(t) for t in c["timesteps"]) + " |",
@@ -246,7 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    page = write_page(tables(load_entries()))
+    entries = load_entries()
+    curves = _curves(entries, BOOTSTRAP_REPS)
+    page = write_page(tables(entries, curves=curves))
     if args.check:
         if page != PAGE.read_text():
             print("docs/wsp.md's tables differ from the reports: run python -m agents.wsp_report")
@@ -258,7 +272,6 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_figures:
         for path in draw_traces():
             print(f"wrote {path.relative_to(ROOT)}")
-        curves = _curves(load_entries(), BOOTSTRAP_REPS)
         if curves:
             path = _plot_curves(curves, FIGURES / "learning_curves.png")
             print(f"wrote {path.relative_to(ROOT)}")
