@@ -271,7 +271,7 @@ def test_decision_interval_trains_at_its_interval_and_the_agent_holds_each_decis
         agent.bind(gym.make("HSBrakeFast-v0", control_interval_s=0.02))
     with pytest.raises(ValueError, match="decision_interval_s = 0"):
         check_decision_interval({"decision_interval_s": 0})
-    with pytest.raises(ValueError, match="for torque policies, not action 'creep_target'"):
+    with pytest.raises(ValueError, match="for torque policies and wsp_creep_target, not action 'creep_target'"):
         check_decision_interval({"decision_interval_s": 0.03, "action": "creep_target"})
     from agents.rl.recipe import make_training_env
 

@@ -110,6 +110,52 @@ def test_the_training_wrapper_shows_the_policy_what_the_agent_shows_it_across_ep
             first = ended[i][episode]
 
 
+def test_held_targets_train_on_what_the_held_agent_sees_and_the_loop_runs_every_step():
+    """decision_interval_s = 50 ms on a 10 ms env: the training wrapper asks for targets every 5 steps and sums the
+    rewards of the hold; the shipped agent, stepping the same first episode one control step at a time, asks its
+    policy at the same steps with the same inputs, and its episode's rewards are the transitions' rewards."""
+    from agents.rl.sb3_vec_env import make_batched_vec_env
+
+    kwargs = {**QUICK, "rail": "low", "initial_speed_mps": 6.0}
+    venv = VecWSPCreepTargets(make_batched_vec_env("HSBrakeWSP-v0", 2, seed=11, env_kwargs=kwargs), 0.02, 0.05)
+    assert venv.repeat == 5
+    script = Scripted()
+    obs = venv.reset()
+    seen: list[list[np.ndarray]] = [[obs[0]], [obs[1]]]
+    returns, done_at = [0.0, 0.0], [None, None]
+    k = 0
+    while None in done_at:
+        obs, rewards, dones, infos = venv.step(script.action(k, 2))
+        k += 1
+        for i in range(2):
+            if done_at[i] is None:
+                returns[i] += float(rewards[i])
+                if dones[i]:
+                    done_at[i] = k
+                    seen[i].append(infos[i]["terminal_observation"])
+                else:
+                    seen[i].append(obs[i])
+        assert k < 2000
+    env = gym.make("HSBrakeWSP-v0", **kwargs)
+    for i in range(2):
+        policy = Scripted()
+        agent = WSPCreepTargetAgent(policy, 0.02, 0.05).bind(env)
+        o, _ = env.reset(seed=11 + i)
+        state, start, total, steps = None, True, 0.0, 0
+        while True:
+            a, state = agent.predict(o, state, np.array([start]))
+            start = False
+            o, r, terminated, truncated, _ = env.step(a)
+            total, steps = total + r, steps + 1
+            if terminated or truncated:
+                break
+        assert len(policy.inputs) == done_at[i] == -(-steps // 5)      # one decision per 5 steps
+        np.testing.assert_array_equal(np.concatenate(policy.inputs), np.stack(seen[i][:done_at[i]]))
+        assert returns[i] == pytest.approx(total, rel=1e-5)
+    with pytest.raises(ValueError, match="decision_interval_s = 0.015 is not a whole number"):
+        WSPCreepTargetAgent(Scripted(), 0.02, 0.015).bind(env)
+
+
 def test_the_loop_columns_and_the_recipe_checks():
     from agents.rl.recipe import make_training_env
 
@@ -128,6 +174,9 @@ def test_the_loop_columns_and_the_recipe_checks():
         make_training_env("HSBrakeWSP-v0", cfg, seed=0, training=True)
     with pytest.raises(ValueError, match="not a WSP env"):
         make_training_env("HSBrake-v0", {"action": "wsp_creep_target", "n_envs": 1}, seed=0, training=True)
+    with pytest.raises(ValueError, match="takes no feature_filter"):
+        make_training_env("HSBrakeWSP-v0", {"action": "wsp_creep_target", "decision_interval_s": 0.1,
+                                            "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)
 
 
 @pytest.mark.slow

@@ -266,11 +266,13 @@ HSBrakeWSP-v0:
     checkpoint_freq: 50000
   sac:
     # development (no shipped version): SAC choosing one creep target for the four wheels for the valve loop of
-    # slip-pi-valves (action: wsp_creep_target, as the learned WSP), from the train's own sensors; the time
-    # objective; 4 gradient steps per 16 env steps
+    # slip-pi-valves (action: wsp_creep_target, as the learned WSP), from the train's own sensors; a decision every
+    # 100 ms held while the loop runs every 10 ms (gamma 0.96: a 2.5 s horizon); the time objective; 8 gradient
+    # steps per 16 decisions
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
+    decision_interval_s: 0.1
     env_kwargs:
       initial_speed_mps: [50.0, 90.0]
       rail: [dry, low, very_low, change]
@@ -278,25 +280,25 @@ HSBrakeWSP-v0:
       irregularity: random
     n_envs: 16
     vec_env: batched
-    normalize: {norm_obs: true, norm_reward: true, gamma: 0.99}
+    normalize: {norm_obs: true, norm_reward: true, gamma: 0.96}
     policy: MlpPolicy
     buffer_size: 1000000
     batch_size: 256
-    learning_starts: 5000
+    learning_starts: 2000
     learning_rate: 3.0e-4
-    gamma: 0.99
+    gamma: 0.96
     tau: 0.005
     train_freq: 1
-    gradient_steps: 4
+    gradient_steps: 8
     ent_coef: auto_1e-5
     target_entropy: -1.0
     use_sde: true
     use_sde_at_warmup: true
-    sde_sample_freq: 10
+    sde_sample_freq: 1
     policy_kwargs: {net_arch: {pi: [64, 64], qf: [128, 128]}, log_std_init: -3.0, activation_fn: relu, optimizer_kwargs: {fused: true}}
     initial_action: -0.667
     shaping: {deceleration_mps2: 1.0, objective: time}
-    protocol: {eval_freq: 50000, suite: wsp-validation@1, restore_rng: true}
+    protocol: {eval_freq: 10000, suite: wsp-validation@1, restore_rng: true}
     eval_freq: 1000000000
     n_eval_episodes: 1
-    checkpoint_freq: 50000
+    checkpoint_freq: 10000

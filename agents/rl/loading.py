@@ -145,14 +145,14 @@ def load(path: str | Path, which: str = "model", trust: bool = False):
     policy decides every ``decision_interval_s`` holds each decision that long, so that every agent speaks
     torques on the standard env."""
     agent = RLAgent(path, which, trust)
+    if agent.action == "wsp_creep_target":            # holds its own decisions under the valve loop
+        from .wsp_actions import WSPCreepTargetAgent
+
+        return WSPCreepTargetAgent(agent, agent.creep_saturation, agent.decision_interval_s)
     if agent.decision_interval_s is not None:         # a torque policy (checked in RLAgent)
         return HeldAgent(agent, agent.decision_interval_s)
     if agent.action == "creep_target":
         return CreepTargetAgent(agent)
-    if agent.action == "wsp_creep_target":
-        from .wsp_actions import WSPCreepTargetAgent
-
-        return WSPCreepTargetAgent(agent, agent.creep_saturation)
     return agent
 
 

@@ -120,15 +120,21 @@ def check_decision_interval(cfg: dict[str, Any]) -> float | None:
     every that many seconds (frame skip at the physics level: the training env's ``control_interval_s``), and
     the shipped agent holds each decision that long on the standard env (:class:`agents.rl.HeldAgent`). Only
     for torque policies without memory: a loop (creep targets, torque rates) or an LSTM would step at the
-    interval in training but not when held."""
+    interval in training but not when held. With ``action: wsp_creep_target`` the env keeps its control interval
+    and the valve loop runs at every step under a creep target held for the interval
+    (:class:`agents.rl.wsp_actions.VecWSPCreepTargets` in training, :class:`agents.rl.wsp_actions.WSPCreepTargetAgent`
+    when shipped)."""
     value = cfg.get("decision_interval_s")
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (1e-3 <= float(value) <= 1.0):
         raise ValueError(f"decision_interval_s = {value!r} is outside the allowed range [0.001, 1] s")
     action = cfg.get("action", "torque")
-    if action != "torque":
-        raise ValueError(f"decision_interval_s = {value!r} is for torque policies, not action {action!r}")
+    if action not in ("torque", "wsp_creep_target"):
+        raise ValueError(f"decision_interval_s = {value!r} is for torque policies and wsp_creep_target, not action "
+                         f"{action!r}")
+    if action == "wsp_creep_target" and cfg.get("feature_filter"):
+        raise ValueError(f"decision_interval_s = {value!r} with action 'wsp_creep_target' takes no feature_filter")
     return float(value)
 
 
@@ -182,7 +188,8 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
     kwargs = training_env_kwargs(cfg) if training else dict(env_kwargs or {})
     decision = check_decision_interval(cfg)
-    if decision is not None:           # the policy decides every decision_interval_s: the env's control interval
+    held_targets = cfg.get("action", "torque") == "wsp_creep_target"     # held by the valve loop's wrapper
+    if decision is not None and not held_targets:   # the policy decides every decision_interval_s: the env's step
         if "control_interval_s" in kwargs and float(kwargs["control_interval_s"]) != decision:
             raise ValueError(f"control_interval_s = {kwargs['control_interval_s']!r} in the env keywords contradicts "
                              f"decision_interval_s = {decision!r}: set one of them")
@@ -219,7 +226,7 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         from .features import check_saturation
         from .wsp_actions import VecWSPCreepTargets
 
-        venv = VecWSPCreepTargets(venv, check_saturation(cfg.get("creep_saturation")))
+        venv = VecWSPCreepTargets(venv, check_saturation(cfg.get("creep_saturation")), decision)
     if features:
         venv = VecCreepFeatures(venv, cfg.get("creep_saturation"), cfg.get("creep_floor_mps"))
     if cfg.get("feature_filter"):

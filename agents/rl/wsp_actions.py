@@ -10,6 +10,14 @@ speed (/ 100 m/s), each wheel's creep against it (saturated as ``c / (|c| + s)``
 estimate, the integrals), kept per env by the training wrapper (:class:`VecWSPCreepTargets`) and, in the shipped
 agent (:class:`WSPCreepTargetAgent`), in its predict ``state``; both run the same steps in the same order, so the
 policy acts on the same inputs in training and in evaluation.
+
+With ``decision_interval_s`` (a whole number k of the env's control steps) the policy decides every k steps and
+its targets are held between decisions, while the loop still runs at every step: one decision is then worth
+enough for an off-policy critic to see (the ``sac`` recipe). In training a batched env ends episodes at any
+step; an env whose episode ends inside a hold starts its next one under the loop's own 2 % target (the steps
+of ``slip-pi-valves``) until the hold is over, and those steps' rewards count in that episode's statistics
+(VecMonitor) but in no transition. So a training episode may start up to k - 1 steps (at most 90 ms at 100 ms
+decisions, while the cylinders are still filling through their dead time) before the policy's first decision.
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ from brake_env.env import SPEED_SCALE_MPS
 from ..base import Agent, bound_batch, restart_memory
 from ..baselines.slip_loop import wheel_creep
 from ..baselines.wsp_valves import SlipPIValves
-from .actions import targets_from_action
+from .actions import CREEP_TARGET_MAX, targets_from_action
 
 __all__ = ["LOOP_COLUMNS", "with_loop_columns", "WSPCreepLoop", "VecWSPCreepTargets", "WSPCreepTargetAgent"]
 
@@ -79,7 +87,7 @@ class VecWSPCreepTargets(VecEnvWrapper):
     are the env's followed by the loop's columns (terminal observations too, from their own episode's loop), its
     action the four creep targets in [-1, 1] (:func:`agents.rl.actions.targets_from_action`)."""
 
-    def __init__(self, venv: VecEnv, saturation: float | None = None) -> None:
+    def __init__(self, venv: VecEnv, saturation: float | None = None, decision_interval_s: float | None = None) -> None:
         if not venv.get_attr("observation_structure", [0])[0].get("valve"):
             raise ValueError("action: wsp_creep_target drives HSBrakeWSP-v0's valves; the env has no valve "
                              "observation (not a WSP env)")
@@ -92,6 +100,10 @@ class VecWSPCreepTargets(VecEnvWrapper):
                          action_space=gym.spaces.Box(-1.0, 1.0, (4,), np.float32))
         self.memory = self.loop.initial_memory(venv.num_envs)
         self._q: dict[str, np.ndarray] | None = None
+        self.repeat = decision_steps(decision_interval_s, float(venv.get_attr("control_interval_s", [0])[0]))
+        # the action of the loop's own target, for an env whose next episode starts inside a hold
+        self._default = np.full((venv.num_envs, 4), 2.0 * self.loop.loop.target / CREEP_TARGET_MAX - 1.0)
+        self._held = np.zeros((venv.num_envs, 4))
 
     def _augment(self, obs: np.ndarray, memory: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         q = self._decode(obs)
@@ -103,9 +115,10 @@ class VecWSPCreepTargets(VecEnvWrapper):
         return out
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(self.loop.commands(self._q, self.memory, actions))
+        self._held = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 4)
 
-    def step_wait(self):
+    def _substep(self, actions: np.ndarray):
+        self.venv.step_async(self.loop.commands(self._q, self.memory, actions))
         obs, rewards, dones, infos = self.venv.step_wait()
         for i, info in enumerate(infos):
             if "terminal_observation" in info:          # the ended episode's last observation, on its own loop
@@ -118,15 +131,35 @@ class VecWSPCreepTargets(VecEnvWrapper):
         out, self._q = self._augment(obs, self.memory)
         return out, rewards, dones, infos
 
+    def step_wait(self):
+        if self.repeat == 1:
+            return self._substep(self._held)
+        total = np.zeros(self.num_envs, dtype=np.float64)
+        ended = np.zeros(self.num_envs, dtype=bool)
+        kept: list[Any] = [None] * self.num_envs
+        for _ in range(self.repeat):
+            out, rewards, dones, infos = self._substep(np.where(ended[:, None], self._default, self._held))
+            if (dones & ended).any():
+                rows = np.flatnonzero(dones & ended).tolist()
+                raise RuntimeError(f"env rows {rows}: an episode ended within {self.repeat} control steps of its "
+                                   f"start (decision_interval_s longer than an episode)")
+            total += np.where(ended, 0.0, rewards)
+            for i in np.flatnonzero(~ended):
+                kept[i] = infos[i]
+            ended |= dones
+        return out, total.astype(np.float32), ended, kept
+
 
 class WSPCreepTargetAgent(Agent):
     """A trained ``wsp_creep_target`` policy with its valve loop, speaking valve commands to HSBrakeWSP-v0 (SB3's
     predict protocol). ``state`` is ``(loop memory, policy state)``, restarted at ``episode_start``."""
 
-    def __init__(self, policy: Any, saturation: float | None = None) -> None:
+    def __init__(self, policy: Any, saturation: float | None = None, decision_interval_s: float | None = None) -> None:
         self.policy = policy              # agents.rl.RLAgent: its feature filter and normalisation, then the model
         self.name = policy.name
         self.saturation = saturation
+        self.decision_interval_s = decision_interval_s
+        self.repeat = 1
         self.env = None
         self.loop: WSPCreepLoop | None = None
 
@@ -136,11 +169,15 @@ class WSPCreepTargetAgent(Agent):
             raise ValueError(f"{self.name} drives HSBrakeWSP-v0's valves; got {type(self.env).__name__}")
         self.loop = WSPCreepLoop(self.env._cyl_params, self.env.control_interval_s, self.env.wheel_radius_m,
                                  self.saturation)
+        self.repeat = decision_steps(self.decision_interval_s, self.env.control_interval_s)
         self.policy.bind(env)
         return self
 
     def initial_memory(self, n: int) -> dict[str, np.ndarray]:
-        return self.loop.initial_memory(n)
+        memory = self.loop.initial_memory(n)
+        if self.repeat > 1:               # steps into the episode, and the targets (as actions) held since a decision
+            memory.update(decision_count=np.zeros(n, dtype=np.int64), held_action=np.zeros((n, 4)))
+        return memory
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         batch, single = bound_batch(self, observation, np.float32)
@@ -149,6 +186,26 @@ class WSPCreepTargetAgent(Agent):
         memory = restart_memory(self, memory, n, episode_start)
         q = self.env.decode_observation(batch)
         inputs = np.concatenate([batch, self.loop.observe(q, memory)], axis=-1)
-        action, policy_state = self.policy.predict(inputs, policy_state, episode_start, deterministic)
+        if self.repeat == 1:
+            action, policy_state = self.policy.predict(inputs, policy_state, episode_start, deterministic)
+        else:                             # decide at the first step of each interval, hold for the rest
+            ask = memory["decision_count"] % self.repeat == 0
+            if ask.any():                 # row by row (the policy's actions are batch-invariant): ask every row
+                fresh, policy_state = self.policy.predict(inputs, policy_state, episode_start, deterministic)
+                memory["held_action"][ask] = np.asarray(fresh, dtype=np.float64).reshape(n, 4)[ask]
+            memory["decision_count"] += 1
+            action = memory["held_action"]
         valves = self.loop.commands(q, memory, action)
         return (valves[0] if single else valves), (memory, policy_state)
+
+
+def decision_steps(interval_s: float | None, dt: float) -> int:
+    """The control steps of one decision: ``decision_interval_s / control_interval_s``, a whole number (1 without
+    an interval); a ValueError names an interval that is not one."""
+    if interval_s is None:
+        return 1
+    ratio = float(interval_s) / float(dt)
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+        raise ValueError(f"decision_interval_s = {interval_s!r} is not a whole number (1 or more) of the env's "
+                         f"control_interval_s = {dt!r}")
+    return int(round(ratio))
