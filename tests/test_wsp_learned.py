@@ -174,6 +174,19 @@ def test_the_loop_columns_and_the_recipe_checks():
         make_training_env("HSBrakeWSP-v0", cfg, seed=0, training=True)
     with pytest.raises(ValueError, match="not a WSP env"):
         make_training_env("HSBrake-v0", {"action": "wsp_creep_target", "n_envs": 1}, seed=0, training=True)
+    from agents.rl.wsp_actions import WSPCreepLoop
+
+    cyl = env.unwrapped._cyl_params
+    ranged = WSPCreepLoop(cyl, 0.01, 0.46, None, [0.01, 0.04])
+    np.testing.assert_allclose(ranged.targets(np.array([[-1.0, 0.0, 1.0, 3.0]])), [[0.01, 0.025, 0.04, 0.04]])
+    assert ranged.action_of(0.02) == pytest.approx(-1.0 / 3.0)
+    plain = WSPCreepLoop(cyl, 0.01, 0.46)
+    np.testing.assert_array_equal(plain.targets(np.full((1, 4), TWO_PERCENT)), np.full((1, 4), 0.02))
+    for bad in ([0.04, 0.01], [0.01], [-0.01, 0.04], [0.01, 0.6], "wide"):
+        with pytest.raises(ValueError, match="creep_target_range = .* is outside the allowed range"):
+            WSPCreepLoop(cyl, 0.01, 0.46, None, bad)
+    with pytest.raises(ValueError, match="is for action 'wsp_creep_target'"):
+        make_training_env("HSBrakeWSP-v0", {"creep_target_range": [0.01, 0.04]}, seed=0, training=True)
     with pytest.raises(ValueError, match="takes no feature_filter"):
         make_training_env("HSBrakeWSP-v0", {"action": "wsp_creep_target", "decision_interval_s": 0.1,
                                             "feature_filter": {"time_constant_s": 0.05}}, seed=0, training=True)

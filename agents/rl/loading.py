@@ -148,7 +148,8 @@ def load(path: str | Path, which: str = "model", trust: bool = False):
     if agent.action == "wsp_creep_target":            # holds its own decisions under the valve loop
         from .wsp_actions import WSPCreepTargetAgent
 
-        return WSPCreepTargetAgent(agent, agent.creep_saturation, agent.decision_interval_s)
+        return WSPCreepTargetAgent(agent, agent.creep_saturation, agent.decision_interval_s,
+                                   agent.hyper.get("creep_target_range"))
     if agent.decision_interval_s is not None:         # a torque policy (checked in RLAgent)
         return HeldAgent(agent, agent.decision_interval_s)
     if agent.action == "creep_target":

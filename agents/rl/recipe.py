@@ -107,7 +107,7 @@ VEC_ENVS = ("batched", "dummy", "subproc")
 # the algorithm's own keywords)
 RECIPE_KEYS = ("features", "shaping", "terminate_on_lock", "env_kwargs", "eval_env_kwargs", "n_envs", "vec_env",
                "normalize", "num_threads", "action", "shared_action", "feature_filter", "decision_interval_s",
-               *CREEP_FEATURE_OPTIONS)
+               "creep_target_range", *CREEP_FEATURE_OPTIONS)
 
 # the policy's action: the four torques (the env's own action), creep targets for the fixed PI loop
 # (agents.rl.actions), or, on HSBrakeWSP-v0, creep targets for the valve loop of slip-pi-valves
@@ -208,6 +208,9 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     if action not in ACTIONS:
         raise ValueError(f"action = {action!r}: must be one of {ACTIONS}")
     wsp_loop = action == "wsp_creep_target"
+    if cfg.get("creep_target_range") is not None and not wsp_loop:
+        raise ValueError(f"creep_target_range = {cfg['creep_target_range']!r} is for action 'wsp_creep_target', not "
+                         f"{action!r}")
     if wsp_loop and features:
         raise ValueError("features = 'creep' with action = 'wsp_creep_target': the valve loop appends its own creep "
                          "estimates (agents.rl.wsp_actions); remove features")
@@ -226,7 +229,8 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
         from .features import check_saturation
         from .wsp_actions import VecWSPCreepTargets
 
-        venv = VecWSPCreepTargets(venv, check_saturation(cfg.get("creep_saturation")), decision)
+        venv = VecWSPCreepTargets(venv, check_saturation(cfg.get("creep_saturation")), decision,
+                                  cfg.get("creep_target_range"))
     if features:
         venv = VecCreepFeatures(venv, cfg.get("creep_saturation"), cfg.get("creep_floor_mps"))
     if cfg.get("feature_filter"):

@@ -35,7 +35,8 @@ from ..baselines.slip_loop import wheel_creep
 from ..baselines.wsp_valves import SlipPIValves
 from .actions import CREEP_TARGET_MAX, targets_from_action
 
-__all__ = ["LOOP_COLUMNS", "with_loop_columns", "WSPCreepLoop", "VecWSPCreepTargets", "WSPCreepTargetAgent"]
+__all__ = ["LOOP_COLUMNS", "with_loop_columns", "WSPCreepLoop", "VecWSPCreepTargets", "WSPCreepTargetAgent",
+           "check_target_range", "decision_steps"]
 
 # the columns appended to the env's observation: (name, width, low, high)
 LOOP_COLUMNS = (("estimated_speed", 1, 0.0, 2.0), ("estimated_creep", 4, -1.0, 1.0), ("loop_torque", 4, 0.0, 1.0))
@@ -55,9 +56,25 @@ class WSPCreepLoop:
     observations and returns the loop's columns (float32, (n, 9)); ``commands`` turns the policy's actions into
     valve commands (int64, (n, 4)). ``memory`` is a dict of arrays of n rows (:meth:`initial_memory`)."""
 
-    def __init__(self, cylinder: Any, dt: float, rw: float, saturation: float | None = None) -> None:
+    def __init__(self, cylinder: Any, dt: float, rw: float, saturation: float | None = None,
+                 target_range: tuple[float, float] | None = None) -> None:
         self.loop = SlipPIValves().configure(cylinder, dt, rw)
         self.saturation = saturation
+        self.target_range = check_target_range(target_range)
+
+    def targets(self, action: np.ndarray) -> np.ndarray:
+        """Policy actions in [-1, 1] (clipped) -> creep targets: ``[0, CREEP_TARGET_MAX]``
+        (:func:`agents.rl.actions.targets_from_action`), or the config's ``creep_target_range``, linearly."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1, 4)
+        if self.target_range is None:
+            return targets_from_action(a)
+        lo, hi = self.target_range
+        return lo + (np.clip(a, -1.0, 1.0) + 1.0) * (0.5 * (hi - lo))
+
+    def action_of(self, target: float) -> float:
+        """The action whose target is ``target`` (inside the range)."""
+        lo, hi = self.target_range or (0.0, CREEP_TARGET_MAX)
+        return 2.0 * (target - lo) / (hi - lo) - 1.0
 
     def initial_memory(self, n: int) -> dict[str, np.ndarray]:
         return self.loop.initial_memory(n)
@@ -72,8 +89,7 @@ class WSPCreepLoop:
         return np.concatenate([speed, creep, torque], axis=1).astype(np.float32)
 
     def commands(self, q: dict[str, np.ndarray], memory: dict[str, np.ndarray], action: np.ndarray) -> np.ndarray:
-        targets = targets_from_action(np.asarray(action, dtype=np.float64).reshape(-1, 4))
-        return self.loop.commands(q, memory, targets).astype(np.int64)
+        return self.loop.commands(q, memory, self.targets(action)).astype(np.int64)
 
 
 def _space(base: gym.spaces.Box) -> gym.spaces.Box:
@@ -87,14 +103,15 @@ class VecWSPCreepTargets(VecEnvWrapper):
     are the env's followed by the loop's columns (terminal observations too, from their own episode's loop), its
     action the four creep targets in [-1, 1] (:func:`agents.rl.actions.targets_from_action`)."""
 
-    def __init__(self, venv: VecEnv, saturation: float | None = None, decision_interval_s: float | None = None) -> None:
+    def __init__(self, venv: VecEnv, saturation: float | None = None, decision_interval_s: float | None = None,
+                 target_range: tuple[float, float] | None = None) -> None:
         if not venv.get_attr("observation_structure", [0])[0].get("valve"):
             raise ValueError("action: wsp_creep_target drives HSBrakeWSP-v0's valves; the env has no valve "
                              "observation (not a WSP env)")
         base = venv.observation_space
         self.structure = with_loop_columns(dict(venv.get_attr("observation_structure", [0])[0]), base.shape[0])
         self.loop = WSPCreepLoop(venv.get_attr("_cyl_params", [0])[0], float(venv.get_attr("control_interval_s", [0])[0]),
-                                 float(venv.get_attr("wheel_radius_m", [0])[0]), saturation)
+                                 float(venv.get_attr("wheel_radius_m", [0])[0]), saturation, target_range)
         self._decode = lambda obs: venv.env_method("decode_observation", obs, indices=[0])[0]
         super().__init__(venv, observation_space=_space(base),
                          action_space=gym.spaces.Box(-1.0, 1.0, (4,), np.float32))
@@ -102,7 +119,7 @@ class VecWSPCreepTargets(VecEnvWrapper):
         self._q: dict[str, np.ndarray] | None = None
         self.repeat = decision_steps(decision_interval_s, float(venv.get_attr("control_interval_s", [0])[0]))
         # the action of the loop's own target, for an env whose next episode starts inside a hold
-        self._default = np.full((venv.num_envs, 4), 2.0 * self.loop.loop.target / CREEP_TARGET_MAX - 1.0)
+        self._default = np.full((venv.num_envs, 4), self.loop.action_of(self.loop.loop.target))
         self._held = np.zeros((venv.num_envs, 4))
 
     def _augment(self, obs: np.ndarray, memory: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -154,10 +171,12 @@ class WSPCreepTargetAgent(Agent):
     """A trained ``wsp_creep_target`` policy with its valve loop, speaking valve commands to HSBrakeWSP-v0 (SB3's
     predict protocol). ``state`` is ``(loop memory, policy state)``, restarted at ``episode_start``."""
 
-    def __init__(self, policy: Any, saturation: float | None = None, decision_interval_s: float | None = None) -> None:
+    def __init__(self, policy: Any, saturation: float | None = None, decision_interval_s: float | None = None,
+                 target_range: tuple[float, float] | None = None) -> None:
         self.policy = policy              # agents.rl.RLAgent: its feature filter and normalisation, then the model
         self.name = policy.name
         self.saturation = saturation
+        self.target_range = check_target_range(target_range)
         self.decision_interval_s = decision_interval_s
         self.repeat = 1
         self.env = None
@@ -168,7 +187,7 @@ class WSPCreepTargetAgent(Agent):
         if not hasattr(self.env, "_cyl_params"):
             raise ValueError(f"{self.name} drives HSBrakeWSP-v0's valves; got {type(self.env).__name__}")
         self.loop = WSPCreepLoop(self.env._cyl_params, self.env.control_interval_s, self.env.wheel_radius_m,
-                                 self.saturation)
+                                 self.saturation, self.target_range)
         self.repeat = decision_steps(self.decision_interval_s, self.env.control_interval_s)
         self.policy.bind(env)
         return self
@@ -197,6 +216,19 @@ class WSPCreepTargetAgent(Agent):
             action = memory["held_action"]
         valves = self.loop.commands(q, memory, action)
         return (valves[0] if single else valves), (memory, policy_state)
+
+
+def check_target_range(value: Any) -> tuple[float, float] | None:
+    """``creep_target_range`` of a config: None (the default, ``[0, CREEP_TARGET_MAX]``) or ``[lo, hi]`` with
+    0 <= lo < hi < 0.5 (the valve loop's allowed targets); a ValueError names anything else."""
+    if value is None:
+        return None
+    ok = (isinstance(value, (list, tuple)) and len(value) == 2
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
+    if not ok or not (0.0 <= float(value[0]) < float(value[1]) < 0.5):
+        raise ValueError(f"creep_target_range = {value!r} is outside the allowed range: [lo, hi] with "
+                         f"0 <= lo < hi < 0.5")
+    return float(value[0]), float(value[1])
 
 
 def decision_steps(interval_s: float | None, dt: float) -> int:
