@@ -265,13 +265,14 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # development (no shipped version): SAC choosing one creep target for the four wheels for the valve loop of
-    # slip-pi-valves (action: wsp_creep_target, as the learned WSP), from the train's own sensors; a decision every
-    # 100 ms held while the loop runs every 10 ms (gamma 0.96: a 2.5 s horizon); the time objective; 8 gradient
-    # steps per 16 decisions
+    # version 1.0 (the SAC WSP; fresh block 500-504, docs/benchmark.md): SAC choosing one creep target for the
+    # four wheels in [0.5 %, 6 %] for the valve loop of slip-pi-valves (action: wsp_creep_target, as the learned
+    # WSP), from the train's own sensors; a decision every 100 ms held while the loop runs every 10 ms (gamma 0.96:
+    # a 2.5 s horizon); the time objective; 8 gradient steps per 16 decisions; 20 k decisions
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
+    creep_target_range: [0.005, 0.06]
     decision_interval_s: 0.1
     env_kwargs:
       initial_speed_mps: [50.0, 90.0]
@@ -296,7 +297,7 @@ HSBrakeWSP-v0:
     use_sde_at_warmup: true
     sde_sample_freq: 1
     policy_kwargs: {net_arch: {pi: [64, 64], qf: [128, 128]}, log_std_init: -3.0, activation_fn: relu, optimizer_kwargs: {fused: true}}
-    initial_action: -0.667
+    initial_action: -0.4545
     shaping: {deceleration_mps2: 1.0, objective: time}
     protocol: {eval_freq: 10000, suite: wsp-validation@1, restore_rng: true}
     eval_freq: 1000000000
