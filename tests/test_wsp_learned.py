@@ -221,6 +221,8 @@ def test_the_wsp_recipes_train_end_to_end_and_reload_as_valve_agents(tmp_path, a
     env = gym.make("HSBrakeWSP-v0", **QUICK, initial_speed_mps=20.0)
     agent.bind(env)
     assert isinstance(agent, WSPCreepTargetAgent) and agent.loop.loop.band == HOLD_BAND_BAR
+    if algo == "sac":                 # its decisions held for 100 ms, its targets in [0.5 %, 6 %]
+        assert agent.repeat == 10 and agent.loop.target_range == (0.005, 0.06)
     obs, _ = env.reset(seed=0)
     state, start = None, True
     for _ in range(20):

@@ -23,7 +23,7 @@ from ..base import Agent, bound_batch
 from ..baselines.slip_loop import INITIAL_TORQUE_NM, creep_pi_torques
 
 __all__ = ["CREEP_TARGET_MAX", "targets_from_action", "LoopAgent", "VecCreepTargets", "CreepTargetAgent",
-           "VecSharedAction", "share_action", "HeldAgent"]
+           "VecSharedAction", "share_action", "HeldAgent", "decision_steps"]
 
 CREEP_TARGET_MAX = 0.12
 
@@ -171,11 +171,7 @@ class HeldAgent(Agent):
 
     def bind(self, env: Any) -> "HeldAgent":
         self.env = env.unwrapped if hasattr(env, "unwrapped") else env
-        ratio = self.interval_s / self.env.control_interval_s
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
-            raise ValueError(f"decision_interval_s = {self.interval_s!r} is not a whole number (1 or more) of the "
-                             f"env's control_interval_s = {self.env.control_interval_s!r}")
-        self.repeat = int(round(ratio))
+        self.repeat = decision_steps(self.interval_s, self.env.control_interval_s)
         self.policy.bind(env)
         return self
 
@@ -210,3 +206,15 @@ class HeldAgent(Agent):
                     inner[ask] = sub_state
         out = held.copy()
         return (out[0] if single else out), (count + 1, held, inner)
+
+
+def decision_steps(interval_s: float | None, dt: float) -> int:
+    """The control steps of one decision: ``decision_interval_s / control_interval_s``, a whole number (1 without
+    an interval); a ValueError names an interval that is not one."""
+    if interval_s is None:
+        return 1
+    ratio = float(interval_s) / float(dt)
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+        raise ValueError(f"decision_interval_s = {interval_s!r} is not a whole number (1 or more) of the env's "
+                         f"control_interval_s = {dt!r}")
+    return int(round(ratio))

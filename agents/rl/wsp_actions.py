@@ -33,10 +33,10 @@ from brake_env.env import SPEED_SCALE_MPS
 from ..base import Agent, bound_batch, restart_memory
 from ..baselines.slip_loop import wheel_creep
 from ..baselines.wsp_valves import SlipPIValves
-from .actions import CREEP_TARGET_MAX, targets_from_action
+from .actions import CREEP_TARGET_MAX, decision_steps, targets_from_action
 
 __all__ = ["LOOP_COLUMNS", "with_loop_columns", "WSPCreepLoop", "VecWSPCreepTargets", "WSPCreepTargetAgent",
-           "check_target_range", "decision_steps"]
+           "check_target_range"]
 
 # the columns appended to the env's observation: (name, width, low, high)
 LOOP_COLUMNS = (("estimated_speed", 1, 0.0, 2.0), ("estimated_creep", 4, -1.0, 1.0), ("loop_torque", 4, 0.0, 1.0))
@@ -229,15 +229,3 @@ def check_target_range(value: Any) -> tuple[float, float] | None:
         raise ValueError(f"creep_target_range = {value!r} is outside the allowed range: [lo, hi] with "
                          f"0 <= lo < hi < 0.5")
     return float(value[0]), float(value[1])
-
-
-def decision_steps(interval_s: float | None, dt: float) -> int:
-    """The control steps of one decision: ``decision_interval_s / control_interval_s``, a whole number (1 without
-    an interval); a ValueError names an interval that is not one."""
-    if interval_s is None:
-        return 1
-    ratio = float(interval_s) / float(dt)
-    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
-        raise ValueError(f"decision_interval_s = {interval_s!r} is not a whole number (1 or more) of the env's "
-                         f"control_interval_s = {dt!r}")
-    return int(round(ratio))
