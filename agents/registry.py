@@ -69,10 +69,12 @@ def shipped_agents(manifest: Path = MANIFEST) -> dict[str, ShippedAgent]:
     return out
 
 
-# the shipped learned agents; wsp-learned drives HSBrakeWSP-v0's valves (creep targets over slip-pi-valves' loop)
-LEARNED_NAMES = ("ppo", "sac", "learned", "wsp-learned")
+# the shipped learned agents; wsp-learned (PPO) and wsp-sac drive HSBrakeWSP-v0's valves (creep targets over
+# slip-pi-valves' loop)
+LEARNED_NAMES = ("ppo", "sac", "learned", "wsp-learned", "wsp-sac")
 NAMES = ("constant:TORQUE_NM", *BASELINE_NAMES, *WSP_BASELINE_NAMES, "ppo, sac (learned from the reward alone, on the torques)",
          "learned (creep targets over the PI loop)", "wsp-learned (HSBrakeWSP-v0: creep targets over slip-pi-valves' loop)",
+         "wsp-sac (HSBrakeWSP-v0: SAC's creep targets over that loop, every 100 ms)",
          "PATH (a run folder or model .zip)")
 FIXED_NAMES = (*BASELINE_NAMES, *WSP_BASELINE_NAMES, *LEARNED_NAMES)   # the named agents: baselines, shipped learned
 
@@ -107,7 +109,7 @@ def check_agent_name(name: str, trust: bool = False) -> None:
 
 def make_agent(name: str, trust: bool = False) -> Agent:
     """constant:10000, optimal-constant, optimal-constant-dry, wsp, slip-pi, creep-oracle, the WSP baselines, ppo,
-    sac, learned, wsp-learned, or a run folder (its protocol-chosen checkpoint) or a saved model's path; ``trust``:
+    sac, learned, wsp-learned, wsp-sac, or a run folder (its protocol-chosen checkpoint) or a saved model's path; ``trust``:
     also load a run that holds pickles (they run code)."""
     if name.startswith("constant:"):
         try:

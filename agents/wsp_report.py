@@ -24,6 +24,8 @@ import numpy as np
 from .protocol.scores import BOOTSTRAP_REPS, iqm, iqm_ci, probability_of_improvement
 from .results import Entry, _curves, _episode_matrix, _plot_curves, _run_matrix
 from .results import load_entries as load_result_entries
+from .rl.loading import read_run_config
+from .rl.actions import decision_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORTS = ROOT / "docs" / "results" / "wsp"          # beside the HSBrake-v0 reports of agents.results
@@ -32,10 +34,10 @@ FIGURES = ROOT / "docs" / "wsp"
 SUITE = "wsp@1"
 BEGIN, END = "<!-- wsp-tables -->", "<!-- /wsp-tables -->"
 TRACE_GROUP = "70 m/s dry to low"
-TRACE_AGENTS = ("wsp-tuned", "slip-pi-valves", "wsp-learned")
+TRACE_AGENTS = ("wsp-tuned", "slip-pi-valves", "wsp-learned", "wsp-sac")
 REFERENCE = "wsp-tuned"                          # the learned WSP's goals are set against it
 
-__all__ = ["load_entries", "load_rows", "goal_groups", "figures", "tables", "write_page", "trace", "draw_traces", "build_parser", "main"]
+__all__ = ["load_entries", "load_rows", "goal_groups", "figures", "tables", "control_step_curves", "write_page", "trace", "draw_traces", "build_parser", "main"]
 
 
 def load_entries(reports: Path = REPORTS, suite: str = SUITE) -> list[Entry]:
@@ -114,7 +116,7 @@ def tables(entries: list[Entry], reference: str = REFERENCE, curves: dict[str, d
     whole = {e.label(): figures(e) for e in entries}
     on_goal = {e.label(): figures(e, goal) for e in entries}
     if curves is None:
-        curves = _curves(entries, BOOTSTRAP_REPS)
+        curves = control_step_curves(entries, _curves(entries, BOOTSTRAP_REPS))
     out = ["| agent | IQM eta [95 % CI] | mean eta | worst eta | failed | air per stop (L) | valve actuations "
            "per stop | largest sliding energy of a wheel (kJ) | largest slip |",
            "|---|---|---|---|---|---|---|---|---|"]
@@ -148,7 +150,7 @@ def tables(entries: list[Entry], reference: str = REFERENCE, curves: dict[str, d
             name, c = e.label(), curves[e.label()]
             out += ["", f"`{name}`'s learning curve: the IQM over its seeds of the validation eta "
                     f"(`wsp-validation@1`, 8 stops), 95 % CI.", "",
-                    "| env steps | " + " | ".join(str(t) for t in c["timesteps"]) + " |",
+                    "| env steps (10 ms) | " + " | ".join(str(t) for t in c["timesteps"]) + " |",
                     "|---|" + "---|" * len(c["timesteps"]),
                     "| IQM eta | " + " | ".join(f"{v:.3f}" for v in c["iqm"]) + " |",
                     "| 95 % CI | " + " | ".join(f"[{lo:.3f}, {hi:.3f}]" for lo, hi in zip(c["ci_low"], c["ci_high"])) + " |"]
@@ -167,6 +169,26 @@ def tables(entries: list[Entry], reference: str = REFERENCE, curves: dict[str, d
                          f"{np.mean([ep['air_l'] for ep in eps]):.0f} L" + (f" ({fail} failed)" if fail else ""))
         out.append(f"| {g} | " + " | ".join(cells) + " |")
     return "\n".join(out)
+
+
+def control_step_curves(entries: list[Entry], curves: dict[str, dict[str, list]]) -> dict[str, dict[str, list]]:
+    """``curves`` with each recipe's training steps counted in the env's 10 ms control steps: a policy that decides
+    every ``decision_interval_s`` (its run's config.yml) counts decisions, each that many control steps, so that
+    recipes share one axis."""
+    out = {}
+    for e in entries:
+        if e.label() not in curves:
+            continue
+        repeat = 1
+        if e.folders:
+            folder = Path(e.folders[0])
+            cfg = read_run_config((folder if folder.is_absolute() else ROOT / folder) / "config.yml")
+            interval = (cfg.get("hyperparameters") or {}).get("decision_interval_s")
+            control = ((cfg.get("hyperparameters") or {}).get("env_kwargs") or {}).get("control_interval_s", 0.01)
+            repeat = decision_steps(interval, control)
+        c = curves[e.label()]
+        out[e.label()] = {**c, "timesteps": [int(t) * repeat for t in c["timesteps"]]}
+    return out
 
 
 def write_page(text: str, page: Path = PAGE) -> str:
@@ -259,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     entries = load_entries()
-    curves = _curves(entries, BOOTSTRAP_REPS)
+    curves = control_step_curves(entries, _curves(entries, BOOTSTRAP_REPS))
     page = write_page(tables(entries, curves=curves))
     if args.check:
         if page != PAGE.read_text():

@@ -465,7 +465,8 @@ def test_the_shipped_learned_agent_loads_by_name_and_speaks_torques():
 # the shipped names: (algo, env id, a short episode's env) of each
 SHIPPED = {"ppo": ("ppo", "HSBrake-v0", "HSBrakeFast-v0"), "sac": ("sac", "HSBrake-v0", "HSBrakeFast-v0"),
            "learned": ("learned", "HSBrake-v0", "HSBrakeFast-v0"),
-           "wsp-learned": ("learned", "HSBrakeWSP-v0", "HSBrakeWSP-v0")}
+           "wsp-learned": ("learned", "HSBrakeWSP-v0", "HSBrakeWSP-v0"),
+           "wsp-sac": ("sac", "HSBrakeWSP-v0", "HSBrakeWSP-v0")}
 
 
 @pytest.mark.parametrize("name", list(SHIPPED))

@@ -1,7 +1,7 @@
 # The shipped learned agents: for each name, its recipe, every seed trained with it (run folders under
 # agents/policies/), the seed the name loads (the best on the recipe's validation suite; the test suites play no
 # part in the choice) and that seed's validation-chosen checkpoint. agents.registry reads this file. Every name's
-# seeds are its fresh block (docs/benchmark.md); wsp-learned drives HSBrakeWSP-v0's valves. learned/seed_0-4
+# seeds are its fresh block (docs/benchmark.md); wsp-learned and wsp-sac drive HSBrakeWSP-v0's valves. learned/seed_0-4
 # (version 0.5), ppo/seed_0-2 (version 1.0) and sac/seed_0-2 (version 1.2) are development seeds, kept for the
 # figures docs/learning/aggregate.txt quotes. The checkpoints are slim (agents.rl.checkpoints.slim_model: no
 # optimizer moments).
@@ -26,3 +26,8 @@ wsp-learned:
   seeds: [wsp-learned/seed_400, wsp-learned/seed_401, wsp-learned/seed_402, wsp-learned/seed_403, wsp-learned/seed_404]
   shipped: wsp-learned/seed_403
   checkpoint: eval/model_125120_steps.zip
+wsp-sac:
+  recipe: "[HSBrakeWSP-v0][sac] in agents/rl/hyperparams.yml, version 1.0"
+  seeds: [wsp-sac/seed_500, wsp-sac/seed_501, wsp-sac/seed_502, wsp-sac/seed_503, wsp-sac/seed_504]
+  shipped: wsp-sac/seed_502
+  checkpoint: eval/model_20000_steps.zip
