@@ -101,7 +101,7 @@ def _space(base: gym.spaces.Box) -> gym.spaces.Box:
 class VecWSPCreepTargets(VecEnvWrapper):
     """Training: a VecEnv of HSBrakeWSP envs (raw observations) seen through the valve loop: its observations
     are the env's followed by the loop's columns (terminal observations too, from their own episode's loop), its
-    action the four creep targets in [-1, 1] (:func:`agents.rl.actions.targets_from_action`)."""
+    action the four creep targets in [-1, 1] (:meth:`WSPCreepLoop.targets`), held for ``decision_interval_s``."""
 
     def __init__(self, venv: VecEnv, saturation: float | None = None, decision_interval_s: float | None = None,
                  target_range: tuple[float, float] | None = None) -> None:
