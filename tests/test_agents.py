@@ -559,10 +559,13 @@ def test_a_slimmed_model_acts_as_the_original_bit_for_bit(tmp_path):
 
 
 def test_shipped_artefacts_stay_small():
+    """agents/policies holds every seed of every shipped recipe (five shipped names, 5-10 seeds each, slim) and the
+    development seeds docs/learning/aggregate.txt quotes: 9.3 MB at wsp-sac 1.0, a SAC seed about 0.37 MB with its
+    critics; the ceiling leaves room for one more block."""
     from agents.registry import POLICIES
 
     size = sum(f.stat().st_size for f in POLICIES.rglob("*") if f.is_file())
-    assert size <= 8 * 2**20, f"agents/policies holds {size / 2**20:.1f} MB (at most 8 MB)"
+    assert size <= 12 * 2**20, f"agents/policies holds {size / 2**20:.1f} MB (at most 12 MB)"
 
 
 def test_a_shipped_agent_loads_with_the_experiments_folder_absent(tmp_path):
