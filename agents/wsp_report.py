@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from brake_env.env_config import ActuatorConfig
+
 from .protocol.scores import BOOTSTRAP_REPS, iqm, iqm_ci, probability_of_improvement
 from .results import Entry, _curves, _episode_matrix, _plot_curves, _run_matrix
 from .results import load_entries as load_result_entries
@@ -184,7 +186,8 @@ def control_step_curves(entries: list[Entry], curves: dict[str, dict[str, list]]
             folder = Path(e.folders[0])
             cfg = read_run_config((folder if folder.is_absolute() else ROOT / folder) / "config.yml")
             interval = (cfg.get("hyperparameters") or {}).get("decision_interval_s")
-            control = ((cfg.get("hyperparameters") or {}).get("env_kwargs") or {}).get("control_interval_s", 0.01)
+            control = ((cfg.get("hyperparameters") or {}).get("env_kwargs") or {}).get(
+                "control_interval_s", ActuatorConfig().control_interval_s)
             repeat = decision_steps(interval, control)
         c = curves[e.label()]
         out[e.label()] = {**c, "timesteps": [int(t) * repeat for t in c["timesteps"]]}

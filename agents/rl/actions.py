@@ -28,9 +28,9 @@ __all__ = ["CREEP_TARGET_MAX", "targets_from_action", "LoopAgent", "VecCreepTarg
 CREEP_TARGET_MAX = 0.12
 
 
-def targets_from_action(action: np.ndarray) -> np.ndarray:
-    """Policy action in [-1, 1] (clipped) -> creep targets in [0, CREEP_TARGET_MAX]."""
-    return (np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) + 1.0) * (0.5 * CREEP_TARGET_MAX)
+def targets_from_action(action: np.ndarray, low: float = 0.0, high: float = CREEP_TARGET_MAX) -> np.ndarray:
+    """Policy action in [-1, 1] (clipped) -> creep targets in [low, high] (default [0, CREEP_TARGET_MAX]), linearly."""
+    return low + (np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) + 1.0) * (0.5 * (high - low))
 
 
 class VecCreepTargets(VecEnvWrapper):

@@ -188,8 +188,9 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
 
     kwargs = training_env_kwargs(cfg) if training else dict(env_kwargs or {})
     decision = check_decision_interval(cfg)
-    held_targets = cfg.get("action", "torque") == "wsp_creep_target"     # held by the valve loop's wrapper
-    if decision is not None and not held_targets:   # the policy decides every decision_interval_s: the env's step
+    action = cfg.get("action", "torque")
+    wsp_loop = action == "wsp_creep_target"          # its decisions held by the valve loop's wrapper
+    if decision is not None and not wsp_loop:        # the policy decides every decision_interval_s: the env's step
         if "control_interval_s" in kwargs and float(kwargs["control_interval_s"]) != decision:
             raise ValueError(f"control_interval_s = {kwargs['control_interval_s']!r} in the env keywords contradicts "
                              f"decision_interval_s = {decision!r}: set one of them")
@@ -204,10 +205,8 @@ def make_training_env(env_id: str, cfg: dict[str, Any], seed: int, training: boo
     if vec not in VEC_ENVS:
         raise ValueError(f"vec_env = {vec!r}: must be one of {VEC_ENVS}")
     features = _check_features(cfg.get("features"))
-    action = cfg.get("action", "torque")
     if action not in ACTIONS:
         raise ValueError(f"action = {action!r}: must be one of {ACTIONS}")
-    wsp_loop = action == "wsp_creep_target"
     if cfg.get("creep_target_range") is not None and not wsp_loop:
         raise ValueError(f"creep_target_range = {cfg['creep_target_range']!r} is for action 'wsp_creep_target', not "
                          f"{action!r}")

@@ -61,19 +61,16 @@ class WSPCreepLoop:
         self.loop = SlipPIValves().configure(cylinder, dt, rw)
         self.saturation = saturation
         self.target_range = check_target_range(target_range)
+        self._bounds = self.target_range or (0.0, CREEP_TARGET_MAX)
 
     def targets(self, action: np.ndarray) -> np.ndarray:
-        """Policy actions in [-1, 1] (clipped) -> creep targets: ``[0, CREEP_TARGET_MAX]``
-        (:func:`agents.rl.actions.targets_from_action`), or the config's ``creep_target_range``, linearly."""
-        a = np.asarray(action, dtype=np.float64).reshape(-1, 4)
-        if self.target_range is None:
-            return targets_from_action(a)
-        lo, hi = self.target_range
-        return lo + (np.clip(a, -1.0, 1.0) + 1.0) * (0.5 * (hi - lo))
+        """Policy actions in [-1, 1] (clipped) -> creep targets in the config's ``creep_target_range`` (default
+        ``[0, CREEP_TARGET_MAX]``), linearly (:func:`agents.rl.actions.targets_from_action`)."""
+        return targets_from_action(np.asarray(action, dtype=np.float64).reshape(-1, 4), *self._bounds)
 
     def action_of(self, target: float) -> float:
         """The action whose target is ``target`` (inside the range)."""
-        lo, hi = self.target_range or (0.0, CREEP_TARGET_MAX)
+        lo, hi = self._bounds
         return 2.0 * (target - lo) / (hi - lo) - 1.0
 
     def initial_memory(self, n: int) -> dict[str, np.ndarray]:
@@ -119,7 +116,7 @@ class VecWSPCreepTargets(VecEnvWrapper):
         self._q: dict[str, np.ndarray] | None = None
         self.repeat = decision_steps(decision_interval_s, float(venv.get_attr("control_interval_s", [0])[0]))
         # the action of the loop's own target, for an env whose next episode starts inside a hold
-        self._default = np.full((venv.num_envs, 4), self.loop.action_of(self.loop.loop.target))
+        self._default = self.loop.action_of(self.loop.loop.target)
         self._held = np.zeros((venv.num_envs, 4))
 
     def _augment(self, obs: np.ndarray, memory: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
