@@ -87,6 +87,7 @@ class BatchSimulator:
                 arr[i] = getattr(sim, name)
                 setattr(sim, name, arr[i])       # the simulator now works in row i of the stack
             sim._batch = (self, i)
+            sim._kernel_args = None
         self._status = np.zeros(b, dtype=np.int64)
         self._steps = np.zeros(b, dtype=np.int64)
         self._active = np.zeros(b, dtype=np.bool_)

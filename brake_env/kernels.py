@@ -104,12 +104,15 @@ def band_solve(lu, b):
         b[i] = acc
     if two_row:
         given = b[3]                                       # b_(i-1) as given, before it became y_(i-1)
-        b[3] = ((b[3] - lu[3, 0] * b[0]) - lu[3, 1] * b[1]) - lu[3, 2] * b[2]
+        y3 = ((b[3] - lu[3, 0] * b[0]) - lu[3, 1] * b[1]) - lu[3, 2] * b[2]
+        b[3] = y3
+        y0, y1, y2 = b[0], b[1], b[2]                      # y_(i-4) .. y_(i-1) kept in registers
         for i in range(4, n):
             before = given
             given = b[i]
-            b[i] = ((((given - lu[i, 2] * before) + lu[i, BANDW + 2] * b[i - 4]) + lu[i, BANDW + 1] * b[i - 3])
-                    + lu[i, BANDW] * b[i - 2])
+            yi = (((given - lu[i, 2] * before) + lu[i, BANDW + 2] * y0) + lu[i, BANDW + 1] * y1) + lu[i, BANDW] * y2
+            b[i] = yi
+            y0, y1, y2, y3 = y1, y2, y3, yi
     else:
         for i in range(HALF, n):
             b[i] = ((b[i] - lu[i, 0] * b[i - 3]) - lu[i, 1] * b[i - 2]) - lu[i, 2] * b[i - 1]
@@ -122,11 +125,14 @@ def band_solve(lu, b):
     if two_row:
         i = n - 4
         s_next = b[i] * lu[i, HALF]                        # s_(i+1) = y_(i+1) / U, before y_(i+1) became x_(i+1)
-        b[i] = ((s_next - lu[i, 6] * b[i + 3]) - lu[i, 5] * b[i + 2]) - lu[i, 4] * b[i + 1]
+        x2, x3, x4 = b[i + 1], b[i + 2], b[i + 3]
+        x1 = ((s_next - lu[i, 6] * x4) - lu[i, 5] * x3) - lu[i, 4] * x2
+        b[i] = x1                                          # x_(i+1) .. x_(i+4) of row i kept in registers
         for i in range(n - 5, -1, -1):
             s_here = b[i] * lu[i, HALF]
-            b[i] = ((((s_here - lu[i, 4] * s_next) + lu[i, BANDW + 5] * b[i + 4]) + lu[i, BANDW + 4] * b[i + 3])
-                    + lu[i, BANDW + 3] * b[i + 2])
+            xi = (((s_here - lu[i, 4] * s_next) + lu[i, BANDW + 5] * x4) + lu[i, BANDW + 4] * x3) + lu[i, BANDW + 3] * x2
+            b[i] = xi
+            x1, x2, x3, x4 = xi, x1, x2, x3
             s_next = s_here
     else:
         for i in range(n - HALF - 1, -1, -1):
@@ -224,9 +230,9 @@ def irregularity_at(x, profile, spacing):
     j = math.floor(u)
     t = u - j
     j0 = int(j) % n
-    jm = (j0 - 1) % n
-    j1 = (j0 + 1) % n
-    j2 = (j0 + 2) % n
+    jm = j0 - 1 if j0 > 0 else n - 1          # the neighbours without three more integer divisions
+    j1 = j0 + 1 if j0 + 1 < n else 0
+    j2 = j1 + 1 if j1 + 1 < n else 0
     p0 = profile[jm]
     p1 = profile[j0]
     p2 = profile[j1]
@@ -282,13 +288,19 @@ def newmark_history_band(mband_t, cband_t, u, ud, udd, work, rhs, a0, a1, a2, a3
                   + m5[i] * p[i + 5] + m6[i] * p[i + 6]
                   + c0[i] * q[i] + c1[i] * q[i + 1] + c2[i] * q[i + 2] + c3[i] * q[i + 3] + c4[i] * q[i + 4]
                   + c5[i] * q[i + 5] + c6[i] * q[i + 6])
-    for i in range(n):
-        if HALF <= i < n - HALF:
-            continue
-        acc = 0.0
-        for k in range(max(0, HALF - i), min(BANDW, n - i + HALF)):
-            acc += mband_t[k, i] * p[i + k] + cband_t[k, i] * q[i + k]      # p, q padded by HALF
-        rhs[i] = acc
+    for i in range(min(HALF, n)):
+        _history_end_row(mband_t, cband_t, p, q, rhs, i, n)
+    for i in range(max(HALF, n - HALF), n):
+        _history_end_row(mband_t, cband_t, p, q, rhs, i, n)
+
+
+@njit(cache=True)
+def _history_end_row(mband_t, cband_t, p, q, rhs, i, n):
+    """Row i of :func:`newmark_history_band` summed term by term (M and C interleaved), p and q padded by HALF."""
+    acc = 0.0
+    for k in range(max(0, HALF - i), min(BANDW, n - i + HALF)):
+        acc += mband_t[k, i] * p[i + k] + cband_t[k, i] * q[i + k]
+    rhs[i] = acc
 
 
 @njit(cache=True)

@@ -172,6 +172,7 @@ class Simulator:
         self._model_key: tuple | None = None
         self._batch: tuple | None = None        # (BatchSimulator, index) once a batch owns the state arrays
         self._prepared: tuple | None = None     # (scenario, post-run-in state) computed ahead of a reset
+        self._kernel_args: tuple | None = None  # the kernel's arrays, gathered on first use
         self.reset(scenario if scenario is not None else build_scenario(**options))
 
     # ---------------------------------------------------------------- set-up
@@ -193,6 +194,7 @@ class Simulator:
                              "track, contact, numerics or track model")
         self._scenario = sc
         self._model_key = key
+        self._kernel_args = None
         dt = num.time_step_s
         if rebuild:
             self._model = _shared_model(key, sc)
@@ -449,15 +451,22 @@ class Simulator:
             self.status = ST_STOPPED
 
     def _run_kernel(self, n_steps: int) -> int:
-        b = self.band
-        status, _ = kernels.braking_advance(
-            n_steps, self.sc, self.wh, self.zt, self.zdt, self.zddt, self.u, self.ud, self.udd,
-            self.mt_mat, self.ct_mat, self.kt_inv,
-            b["m_t"], b["c0"], b["c1"], b["k0"], b["k1"], b["k2"], b["k3"], self.cband, self.kband, self.lu,
-            self.wheel_dofs, self.gcols, self.gmat,
-            self.par, self.rail_starts, self.rail_table, self.profile, self.spacing, self.r_wheel,
-            self.work_t, self.rhs_t, self.ustar, self.work_u, self.lw)
+        args = self._kernel_args
+        if args is None:
+            args = self._kernel_args = self._gather_kernel_args()
+        status, _ = kernels.braking_advance(n_steps, *args)
         return int(status)
+
+    def _gather_kernel_args(self) -> tuple:
+        """The arrays :func:`kernels.braking_advance` works on, gathered once: they change in place, and
+        ``_kernel_args`` is cleared wherever one is rebound (a new scenario, a batch adopting the train)."""
+        b = self.band
+        return (self.sc, self.wh, self.zt, self.zdt, self.zddt, self.u, self.ud, self.udd,
+                self.mt_mat, self.ct_mat, self.kt_inv,
+                b["m_t"], b["c0"], b["c1"], b["k0"], b["k1"], b["k2"], b["k3"], self.cband, self.kband, self.lu,
+                self.wheel_dofs, self.gcols, self.gmat,
+                self.par, self.rail_starts, self.rail_table, self.profile, self.spacing, self.r_wheel,
+                self.work_t, self.rhs_t, self.ustar, self.work_u, self.lw)
 
     # ---------------------------------------------------------------- read-only state
     @property
@@ -689,10 +698,11 @@ def run_braking(sim: Simulator, torque_nm: Any) -> BrakingResult:
                      sim.creep, sim.contact_force_n, sim.adhesion_force_n, sim.torque_nm, sim.locked.copy()))
 
     record()
+    chunk_steps = num.steps(chunk_s)
     t0 = time.perf_counter()
     for k in range(max_chunks):
         tb = fixed if controller is None else validate_torques(controller(sim.time_s, sim), "controller torque")
-        done = sim.advance(tb, chunk_s)
+        done = sim.advance_steps(tb, chunk_steps)
         if done or (k + 1) % every == 0:
             record()
         if done:
