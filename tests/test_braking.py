@@ -230,6 +230,13 @@ def test_reset_with_a_new_scenario_reuses_the_model_and_matches_a_fresh_simulato
     assert np.array_equal(sim.wheel_speed_rad_s, fresh.wheel_speed_rad_s)
     assert np.array_equal(sim.contact_force_n, fresh.contact_force_n)
     assert sim.summary()["travel_m"] == fresh.summary()["travel_m"]
+    rigid = brake_env.build_scenario(60.0, "wet", "rigid")       # another model: new arrays under the kernel
+    sim.reset(rigid)
+    sim.advance(12e3, 0.5)
+    fresh = Simulator(rigid)
+    fresh.advance(12e3, 0.5)
+    assert np.array_equal(sim.wheel_speed_rad_s, fresh.wheel_speed_rad_s)
+    assert sim.summary()["travel_m"] == fresh.summary()["travel_m"]
 
 
 def test_a_wet_wheel_that_slides_most_of_the_stop_counts_as_sliding():
