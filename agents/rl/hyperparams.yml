@@ -4,8 +4,9 @@
 # own); policy_kwargs may name activation_fn as a string; lin_X: linear from X to 0 over the run. Why each part
 # of the HSBrake-v0 recipes is there: docs/agents.md; how they were found: docs/learning/journal.md.
 #
-# learned, version 0.6: PPO choosing one creep target for the four wheels for slip-pi's PI loop; 200 k steps
-# (python train.py --algo learned --timesteps 200000), its checkpoint chosen on validation@2
+# learned, version 0.7: PPO choosing one creep target for the four wheels for slip-pi's PI loop; 100 k steps
+# (python train.py --algo learned --timesteps 100000), its checkpoint chosen on validation@2 every 25 k steps
+# (version 0.6: 200 k steps, validation every 12.5 k; the same network, features and schedules)
 _learned: &learned
   action: creep_target
   shared_action: true
@@ -34,7 +35,7 @@ _learned: &learned
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
   initial_action: -0.5
   shaping: {deceleration_mps2: 2.5}
-  protocol: {eval_freq: 12500, suite: validation@2}
+  protocol: {eval_freq: 25000, suite: validation@2}
   eval_freq: 1000000000
   n_eval_episodes: 1
   checkpoint_freq: 50000
