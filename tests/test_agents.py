@@ -738,9 +738,17 @@ def test_linear_schedules_in_the_rl_zoo_notation():
     assert isinstance(lr, LinearSchedule) and lr(1.0) == 3e-4 and lr(0.5) == 1.5e-4 and lr(0.0) == 0.0
     assert pickle.loads(pickle.dumps(lr))(0.25) == lr(0.25)          # SB3 saves it with the model
     assert schedule_from("learning_rate", 1e-3) == 1e-3
-    for bad in ("lin_", "lin_-1", "cosine_3e-4"):
+    for bad in ("lin_", "lin_-1", "cosine_3e-4", "lin_3e-4_4e-4", "lin_3e-4_-1e-4", "lin_3e-4_1e-4_0", "lin_inf"):
         with pytest.raises(ValueError, match="learning_rate"):
             schedule_from("learning_rate", bad)
+    # lin_X_Y over a run of n steps is lin_X over 2n stopped half way, when Y = X / 2
+    half = schedule_from("learning_rate", "lin_3e-4_1.5e-4")
+    assert half(1.0) == 3e-4 and half(0.0) == 1.5e-4 and repr(half) == "lin_0.0003_0.00015"
+    for done in (0.0, 0.3, 0.7, 1.0):
+        assert half(1.0 - done) == pytest.approx(lr(1.0 - done / 2), rel=1e-12)
+    old = pickle.loads(pickle.dumps(lr))
+    del old.__dict__["final"]                           # a schedule pickled before lin_X_Y: the class default
+    assert old(0.5) == lr(0.5) and repr(old) == "lin_0.0003"
 
 
 def test_feature_filter_is_a_first_order_low_pass_restarted_at_each_episode():

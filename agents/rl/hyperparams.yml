@@ -5,8 +5,8 @@
 # of the HSBrake-v0 recipes is there: docs/agents.md; how they were found: docs/learning/journal.md.
 #
 # learned, version 0.7: PPO choosing one creep target for the four wheels for slip-pi's PI loop; 100 k steps
-# (python train.py --algo learned --timesteps 100000), its checkpoint chosen on validation@2 every 25 k steps
-# (version 0.6: 200 k steps, validation every 12.5 k; the same network, features and schedules)
+# (python train.py --algo learned --timesteps 100000), its checkpoint chosen on validation@2 every 12.5 k steps:
+# version 0.6 (200 k steps) stopped half way, its rate and clip range falling as they did over 0.6's first 100 k
 _learned: &learned
   action: creep_target
   shared_action: true
@@ -24,10 +24,10 @@ _learned: &learned
   n_steps: 64
   batch_size: 512
   n_epochs: 5
-  learning_rate: lin_3.0e-4
+  learning_rate: lin_3.0e-4_1.5e-4
   gamma: 0.99
   gae_lambda: 0.95
-  clip_range: lin_0.2
+  clip_range: lin_0.2_0.1
   ent_coef: 0.0
   max_grad_norm: 0.5
   use_sde: true
@@ -35,7 +35,7 @@ _learned: &learned
   policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0, activation_fn: tanh}
   initial_action: -0.5
   shaping: {deceleration_mps2: 2.5}
-  protocol: {eval_freq: 25000, suite: validation@2}
+  protocol: {eval_freq: 12500, suite: validation@2}
   eval_freq: 1000000000
   n_eval_episodes: 1
   checkpoint_freq: 50000

@@ -6,6 +6,8 @@ run's own ``config.yml``; :mod:`agents.training.experiment` turns it into a run 
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from typing import Any
 
@@ -64,16 +66,23 @@ def policy_kwargs_from(raw: dict[str, Any]) -> dict[str, Any]:
 
 class LinearSchedule:
     """``lin_X`` in a config (the RL Zoo's notation): the value falls linearly from X at the start of
-    training to 0 at its end (SB3 passes the remaining progress, 1 -> 0)."""
+    training to 0 at its end (SB3 passes the remaining progress, 1 -> 0); ``lin_X_Y`` falls from X to Y, so that a
+    shorter run can follow the first part of a longer run's schedule (``lin_3e-4_1.5e-4`` over 100 k steps is
+    ``lin_3e-4`` over 200 k, stopped half way)."""
 
-    def __init__(self, initial: float) -> None:
+    final = 0.0          # the class default, for a schedule pickled before ``lin_X_Y`` existed
+
+    def __init__(self, initial: float, final: float = 0.0) -> None:
         self.initial = float(initial)
+        self.final = float(final)
 
     def __call__(self, progress_remaining: float) -> float:
-        return progress_remaining * self.initial
+        if self.final == 0.0:
+            return progress_remaining * self.initial
+        return self.final + progress_remaining * (self.initial - self.final)
 
     def __repr__(self) -> str:
-        return f"lin_{self.initial:g}"
+        return f"lin_{self.initial:g}" if self.final == 0.0 else f"lin_{self.initial:g}_{self.final:g}"
 
 
 class ConstantSchedule:
@@ -87,17 +96,23 @@ class ConstantSchedule:
 
 
 def schedule_from(name: str, value: Any) -> Any:
-    """A config's number, or ``lin_X`` -> :class:`LinearSchedule` (for learning_rate, clip_range)."""
+    """A config's number, ``lin_X`` or ``lin_X_Y`` -> :class:`LinearSchedule` (for learning_rate, clip_range)."""
     if isinstance(value, str):
+        usage = f"{name} = {value!r}: must be a number, 'lin_X' (linear from X to 0) or 'lin_X_Y' (from X to Y)"
         if not value.startswith("lin_"):
-            raise ValueError(f"{name} = {value!r}: must be a number or 'lin_X' (linear from X to 0)")
+            raise ValueError(usage)
+        parts = value[4:].split("_")
+        if len(parts) not in (1, 2):
+            raise ValueError(usage)
         try:
-            initial = float(value[4:])
+            initial, final = float(parts[0]), (float(parts[1]) if len(parts) == 2 else 0.0)
         except ValueError:
-            raise ValueError(f"{name} = {value!r}: must be a number or 'lin_X' (linear from X to 0)") from None
-        if not initial > 0.0:
-            raise ValueError(f"{name} = {value!r}: X must be > 0")
-        return LinearSchedule(initial)
+            raise ValueError(usage) from None
+        if not (math.isfinite(initial) and initial > 0.0):
+            raise ValueError(f"{name} = {value!r}: X must be > 0 and finite")
+        if not (math.isfinite(final) and 0.0 <= final <= initial):
+            raise ValueError(f"{name} = {value!r}: Y must be in [0, X] = [0, {initial:g}]")
+        return LinearSchedule(initial, final)
     return value
 
 
