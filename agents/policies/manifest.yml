@@ -6,11 +6,11 @@
 # figures docs/learning/aggregate.txt quotes. The checkpoints are slim (agents.rl.checkpoints.slim_model: no
 # optimizer moments).
 learned:
-  recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.6"
-  seeds: [learned/seed_100, learned/seed_101, learned/seed_102, learned/seed_103, learned/seed_104, learned/seed_105,
-          learned/seed_106, learned/seed_107, learned/seed_108, learned/seed_109]
-  shipped: learned/seed_101
-  checkpoint: eval/model_100096_steps.zip
+  recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.7"
+  seeds: [learned/seed_120, learned/seed_121, learned/seed_122, learned/seed_123, learned/seed_124, learned/seed_125,
+          learned/seed_126, learned/seed_127, learned/seed_128, learned/seed_129]
+  shipped: learned/seed_120
+  checkpoint: eval/model_62560_steps.zip
 ppo:
   recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.1"
   seeds: [ppo/seed_200, ppo/seed_201, ppo/seed_202, ppo/seed_203, ppo/seed_204]

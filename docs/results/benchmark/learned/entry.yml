@@ -1,4 +1,4 @@
 name: learned
-recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.6 (200 k steps)"
-seeds: "100-109, fixed before training (docs/benchmark.md)"
+recipe: "[HSBrake-v0][learned] in agents/rl/hyperparams.yml, version 0.7 (100 k steps)"
+seeds: "120-129, fixed before training (docs/benchmark.md)"
 development: false
