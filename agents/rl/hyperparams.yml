@@ -1,8 +1,8 @@
 # Recipes keyed by env id, then algorithm (RL Baselines3 Zoo style); agents.rl.recipe builds them and
 # agents.training.experiment trains them (python train.py --algo ALGO --env ID ...). env_kwargs: the training
 # distribution (gymnasium.make keywords); eval_env_kwargs: the periodic evaluation's scenario (default: the id's
-# own); policy_kwargs may name activation_fn as a string; lin_X: linear from X to 0 over the run. Why each part
-# of the HSBrake-v0 recipes is there: docs/agents.md; how they were found: docs/learning/journal.md.
+# own); policy_kwargs may name activation_fn as a string; lin_X: linear from X to 0 over the run, lin_X_Y: from X
+# to Y. Why each part of the HSBrake-v0 recipes is there: docs/agents.md; how they were found: docs/learning/journal.md.
 #
 # learned, version 0.7: PPO choosing one creep target for the four wheels for slip-pi's PI loop; 100 k steps
 # (python train.py --algo learned --timesteps 100000), its checkpoint chosen on validation@2 every 12.5 k steps:
