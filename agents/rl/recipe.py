@@ -7,7 +7,6 @@ run's own ``config.yml``; :mod:`agents.training.experiment` turns it into a run 
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 from typing import Any
 
@@ -77,9 +76,7 @@ class LinearSchedule:
         self.final = float(final)
 
     def __call__(self, progress_remaining: float) -> float:
-        if self.final == 0.0:
-            return progress_remaining * self.initial
-        return self.final + progress_remaining * (self.initial - self.final)
+        return self.final + progress_remaining * (self.initial - self.final)     # Y = 0: exactly p X, as lin_X was
 
     def __repr__(self) -> str:
         return f"lin_{self.initial:g}" if self.final == 0.0 else f"lin_{self.initial:g}_{self.final:g}"
