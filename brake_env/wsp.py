@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from numba import njit
@@ -29,6 +30,24 @@ __all__ = ["PhonicWheelParams", "PhonicWheels", "AccelerometerParams", "Accelero
            "BrakeCylinders", "VENT", "HOLD", "FILL"]
 
 VENT, HOLD, FILL = 0, 1, 2          # a valve's commands (MultiDiscrete(3) per wheel)
+
+
+def _gather(devices, name: str) -> np.ndarray:
+    """The rows of attribute ``name`` of ``devices``, stacked (one device: its own array, not a copy)."""
+    if len(devices) == 1:
+        return getattr(devices[0], name)
+    return np.concatenate([getattr(d, name) for d in devices])
+
+
+def _scatter(devices, name: str, rows: np.ndarray) -> None:
+    """Give each of ``devices`` its rows of ``rows`` as attribute ``name`` (views; one device: the array itself)."""
+    if len(devices) == 1:
+        setattr(devices[0], name, rows)
+        return
+    a = 0
+    for d in devices:
+        setattr(d, name, rows[a:a + d.n])
+        a += d.n
 
 
 def _check(name: str, value: float, low: float, high: float = math.inf, low_open: bool = False) -> float:
@@ -67,12 +86,13 @@ class PhonicWheelParams:
 
 
 @njit(cache=True)
-def _phonic_step(angle, last, before, reading, offsets, w0, w1, noise, t0, dt, pitch_rad, clock_hz, timeout_s):
+def _phonic_step(angle, last, before, reading, offsets, w0, w1, noise, times, dt, pitch_rad, clock_hz, timeout_s):
     """One control interval of every phonic wheel, in place (angles in pitches, speeds in pitches/s): the edges
-    passed, their stamps, the reading."""
+    passed, their stamps, the reading; ``times``: each row's time at the interval's start."""
     n = angle.shape[0]
     teeth = offsets.shape[2]
     for i in range(n):
+        t0 = times[i]
         for j in range(4):
             a0 = angle[i, j]
             turned = 0.5 * (w0[i, j] + w1[i, j]) * dt
@@ -156,15 +176,50 @@ class PhonicWheels:
     def step(self, omega_start: np.ndarray, omega_end: np.ndarray) -> np.ndarray:
         """The readings (rad/s) at the end of a control interval over which each wheel's angular speed went
         linearly from ``omega_start`` to ``omega_end``."""
-        p, dt = self.p, self.dt
-        w0 = np.maximum(np.asarray(omega_start, dtype=np.float64).reshape(self.n, 4), 0.0) / p.pitch_rad
-        w1 = np.maximum(np.asarray(omega_end, dtype=np.float64).reshape(self.n, 4), 0.0) / p.pitch_rad
-        most = int(math.ceil(0.5 * float(np.max(w0 + w1, initial=0.0)) * dt)) + 2     # edges a wheel can pass
-        noise = p.jitter_s * self._rng.standard_normal((self.n, 4, most))
-        _phonic_step(self.angle, self.last, self.before, self.reading, self.offsets, w0, w1, noise, self.t, dt,
-                     p.pitch_rad, p.clock_hz, p.timeout_s)
-        self.t += dt
-        return self.reading.copy()
+        return PhonicWheels.step_group([self], omega_start, omega_end)
+
+    @staticmethod
+    def step_group(wheels: Sequence["PhonicWheels"], omega_start: np.ndarray, omega_end: np.ndarray) -> np.ndarray:
+        """:meth:`step` of several sets of phonic wheels with the same parameters and interval in one call (the rows
+        of ``omega_start`` and ``omega_end`` follow ``wheels``' rows in order); each set draws its timing jitter
+        from its own generator, as many values as its own :meth:`step` would, so the readings are the same bit
+        for bit."""
+        first = wheels[0]
+        p, dt = first.p, first.dt
+        n = sum(w.n for w in wheels)
+        w0 = np.maximum(np.asarray(omega_start, dtype=np.float64).reshape(n, 4), 0.0) / p.pitch_rad
+        w1 = np.maximum(np.asarray(omega_end, dtype=np.float64).reshape(n, 4), 0.0) / p.pitch_rad
+        both = w0 + w1
+        if len(wheels) == 1:
+            edges = [0.5 * float(np.max(both, initial=0.0)) * dt]
+        else:
+            rows = np.max(both, axis=1, initial=0.0)
+            edges = (0.5 * rows * dt).tolist() if all(w.n == 1 for w in wheels) else [
+                0.5 * float(np.max(rows[a:a + w.n], initial=0.0)) * dt
+                for a, w in zip(np.cumsum([0] + [w.n for w in wheels[:-1]]), wheels)]
+        if not all(map(math.isfinite, edges)):
+            raise ValueError(f"omega_start, omega_end = {omega_start!r}, {omega_end!r}: must be finite")
+        most = [int(math.ceil(e)) + 2 for e in edges]            # the edges a wheel of each set can pass
+        if len(wheels) == 1:
+            noise = p.jitter_s * first._rng.standard_normal((n, 4, most[0]))
+            times = np.full(n, first.t)
+        else:
+            noise = np.zeros((n, 4, max(most)))
+            a = 0
+            for w, m in zip(wheels, most):
+                noise[a:a + w.n, :, :m] = p.jitter_s * w._rng.standard_normal((w.n, 4, m))
+                a += w.n
+            times = np.repeat([w.t for w in wheels], [w.n for w in wheels]) if n != len(wheels) else np.array(
+                [w.t for w in wheels])
+        angle, last, before, reading = (_gather(wheels, k) for k in ("angle", "last", "before", "reading"))
+        offsets = _gather(wheels, "offsets")
+        _phonic_step(angle, last, before, reading, offsets, w0, w1, noise, times, dt, p.pitch_rad, p.clock_hz,
+                     p.timeout_s)
+        for key, rows in (("angle", angle), ("last", last), ("before", before), ("reading", reading)):
+            _scatter(wheels, key, rows)
+        for w in wheels:
+            w.t += dt
+        return reading.copy()
 
     @staticmethod
     def resolution_bound(omega: float, teeth: int, window_s: float, clock_hz: float) -> float:
@@ -201,7 +256,18 @@ class Accelerometer:
         self._rng = rng
 
     def read(self, decel_mps2: np.ndarray) -> np.ndarray:
-        return np.asarray(decel_mps2, dtype=np.float64) + self.bias + self.p.noise_mps2 * self._rng.standard_normal(self.n)
+        return Accelerometer.read_group([self], decel_mps2)
+
+    @staticmethod
+    def read_group(accelerometers: Sequence["Accelerometer"], decel_mps2: np.ndarray) -> np.ndarray:
+        """:meth:`read` of several accelerometers with the same parameters (rows in order), each drawing its noise
+        from its own generator: the same readings bit for bit."""
+        first = accelerometers[0]
+        if len(accelerometers) == 1:
+            noise = first._rng.standard_normal(first.n)
+        else:
+            noise = np.concatenate([a._rng.standard_normal(a.n) for a in accelerometers])
+        return np.asarray(decel_mps2, dtype=np.float64) + _gather(accelerometers, "bias") + first.p.noise_mps2 * noise
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -280,24 +346,38 @@ class BrakeCylinders:
         if raw.dtype.kind not in "iu" or raw.size != self.n * 4 or np.any((raw < VENT) | (raw > FILL)):
             raise ValueError(f"valve commands = {raw.tolist()!r}: must be {self.n} x 4 integers 0 (vent), 1 (hold) "
                              "or 2 (fill)")
-        self.history.append(raw.reshape(self.n, 4).astype(np.int64))
-        pieces = ([(self.history[0], self.delay_frac)] if self.delay_frac > 0.0 else []) + [
-            (self.history[1], self.dt - self.delay_frac)]
-        self.history.pop(0)
-        p, integral = self.pressure, np.zeros((self.n, 4))
-        for mode, t in pieces:
-            self.actuations += (mode != self.mode)
-            end, part = self._advance(p, mode, t)
-            self._air(p, end)
+        return BrakeCylinders.step_group([self], raw.reshape(self.n, 4).astype(np.int64))
+
+    @staticmethod
+    def step_group(cylinders: Sequence["BrakeCylinders"], commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` of several sets of cylinders with the same parameters and interval in one call: ``commands``
+        (rows in order, int64, already checked) -> (mean pressure over the interval, pressure at its end), each
+        set's state updated as its own :meth:`step` would, bit for bit."""
+        first = cylinders[0]
+        oldest, following = [], []
+        a = 0
+        for c in cylinders:
+            c.history.append(commands[a:a + c.n])
+            oldest.append(c.history[0])
+            following.append(c.history[1])
+            c.history.pop(0)
+            a += c.n
+        stack = (lambda parts: parts[0]) if len(cylinders) == 1 else np.concatenate
+        pieces = ([(stack(oldest), first.delay_frac)] if first.delay_frac > 0.0 else []) + [
+            (stack(following), first.dt - first.delay_frac)]
+        p, mode = _gather(cylinders, "pressure"), _gather(cylinders, "mode")
+        actuations, air_in, air_out = (_gather(cylinders, k) for k in ("actuations", "air_in_l", "air_out_l"))
+        integral = np.zeros(p.shape)
+        volume = first.p.volume_l
+        for new_mode, t in pieces:
+            actuations += (new_mode != mode)
+            end, part = first._advance(p, new_mode, t)
+            litres = volume * (end - p)                  # free air at 1 bar, isothermal
+            air_in += np.maximum(litres, 0.0)
+            air_out += np.maximum(-litres, 0.0)
             integral += part
-            p, self.mode = end, mode.copy()
-        self.pressure = p
-        return integral / self.dt, p.copy()
-
-    def _count(self, new: np.ndarray, old: np.ndarray) -> None:
-        self.actuations += (new != old)
-
-    def _air(self, before: np.ndarray, after: np.ndarray) -> None:
-        litres = self.p.volume_l * (after - before)           # free air at 1 bar, isothermal
-        self.air_in_l += np.maximum(litres, 0.0)
-        self.air_out_l += np.maximum(-litres, 0.0)
+            p, mode = end, new_mode.copy()
+        for key, rows in (("pressure", p), ("mode", mode), ("actuations", actuations), ("air_in_l", air_in),
+                          ("air_out_l", air_out)):
+            _scatter(cylinders, key, rows)
+        return integral / first.dt, p.copy()

@@ -225,7 +225,7 @@ class HSBrakeWSPEnv(HSBrakeEnv):
         self._sliding_energy = np.zeros(4)
         self._air_before = 0.0
         self._max_slip = np.maximum(wh[W_CREEP], 0.0).copy()
-        self._start = (wh[W_OMEGA].copy(), wh[W_F].copy(), float(self._sim.sc[S_V]))
+        self._step_start = ([], None, None, None)
 
     def _read_pressure(self) -> np.ndarray:
         p = self._cylinders.pressure[0]
@@ -252,46 +252,67 @@ class HSBrakeWSPEnv(HSBrakeEnv):
             raise ValueError(f"{where} = {raw[i].tolist()}: must be 4 valve commands, integers 0 (vent), 1 (hold), "
                              "2 (fill)")
         commands = raw.astype(np.int64)
-        torques = np.empty((len(envs), 4))
-        for i, e in enumerate(envs):
-            wh = e._sim.wh
-            e._start = (wh[W_OMEGA].copy(), wh[W_F].copy(), float(e._sim.sc[S_V]))
-            mean, _ = e._cylinders.step(commands[i:i + 1])
-            e._valve = commands[i].copy()
-            torques[i] = e._cyl_params.torque_nm(mean[0])
-        return torques
+        if not envs:
+            self._step_start = ([], None, None, None)
+            return np.empty((0, 4))
+        # the envs of one vector env share their hardware (their configs differ in the scenario group alone), so
+        # the cylinders of all of them step in one call; the interval's start state is kept for the sensors
+        self._step_start = (list(envs), np.array([e._sim.wh[W_OMEGA] for e in envs]),
+                            np.array([e._sim.wh[W_F] for e in envs]), np.array([e._sim.sc[S_V] for e in envs]))
+        mean, _ = BrakeCylinders.step_group([e._cylinders for e in envs], commands)
+        for e, row in zip(envs, commands):
+            e._valve = row
+        return self._cyl_params.torque_nm(mean)
 
     def _extra_terms(self, envs: Sequence["HSBrakeWSPEnv"], wh: np.ndarray, sc: np.ndarray) -> dict[str, np.ndarray]:
-        """After the simulation of a step: the sensors read, the episode's metrics updated, and the air term."""
-        air = np.zeros(len(envs))
+        """After the simulation of a step: the sensors read, the episode's metrics updated, and the air term, over
+        the batch in one pass (each env's sensors draw from its own generator, in the order a lone env draws)."""
         dt = self.control_interval_s
+        known, omega0, force0, v0 = self._step_start
+        if len(known) != len(envs) or not all(a is b for a, b in zip(known, envs)):
+            raise RuntimeError("_extra_terms of other envs than the last _batch_commands")
+        if not envs:
+            return {"air": np.zeros(0)}
+        omega1, force1, v1 = wh[:, W_OMEGA], wh[:, W_F], sc[:, S_V]
+        readings = PhonicWheels.step_group([e._phonic for e in envs], omega0, omega1)
+        decel = Accelerometer.read_group([e._accel for e in envs], -sc[:, S_A])
+        cylinders = [e._cylinders for e in envs]
+        pressure = np.concatenate([c.pressure for c in cylinders])
+        if self.pressure_noise_bar > 0.0:
+            pressure = pressure + self.pressure_noise_bar * np.array([e._sensor_rng.standard_normal(4) for e in envs])
+        radius = np.array([e.wheel_radius_m for e in envs])[:, None]
+        slip0 = np.maximum(np.where(v0 < 0.0, 0.0, v0)[:, None] - omega0 * radius, 0.0)     # max(v, 0) per env
+        slip1 = np.maximum(np.where(v1 < 0.0, 0.0, v1)[:, None] - omega1 * radius, 0.0)
+        sliding = 0.5 * dt * (np.abs(force0) * slip0 + np.abs(force1) * slip1)
+        cutoff = np.array([e._sim.scenario.numerics.lock_cutoff_speed_mps for e in envs])
+        fast = v1 > cutoff                               # as the lock and the evaluation count it
+        used = (np.concatenate([c.air_in_l for c in cylinders]) + np.concatenate([c.air_out_l for c in cylinders])
+                ).sum(axis=1)
+        before = np.array([e._air_before for e in envs])
         for i, e in enumerate(envs):
-            omega0, force0, v0 = e._start
-            omega1, force1, v1 = wh[i, W_OMEGA], wh[i, W_F], float(sc[i, S_V])
-            e._reading = e._phonic.step(omega0[None], omega1[None])[0]
-            e._decel = float(e._accel.read(np.array([-sc[i, S_A]]))[0])
-            e._pressure_read = e._read_pressure()
-            slip0 = np.maximum(max(v0, 0.0) - omega0 * e.wheel_radius_m, 0.0)
-            slip1 = np.maximum(max(v1, 0.0) - omega1 * e.wheel_radius_m, 0.0)
-            e._sliding_energy += 0.5 * dt * (np.abs(force0) * slip0 + np.abs(force1) * slip1)
-            if v1 > e._sim.scenario.numerics.lock_cutoff_speed_mps:       # as the lock and the evaluation count it
+            e._reading = readings[i]
+            e._decel = float(decel[i])
+            e._pressure_read = pressure[i]
+            e._sliding_energy += sliding[i]
+            if fast[i]:
                 np.maximum(e._max_slip, wh[i, W_CREEP], out=e._max_slip)
-            used = float((e._cylinders.air_in_l + e._cylinders.air_out_l).sum())
-            air[i] = -self.air_weight * (used - e._air_before)
-            e._air_before = used
-        return {"air": air}
+            e._air_before = float(used[i])
+        return {"air": -self.air_weight * (used - before)}
 
     # ---------------------------------------------------------------- observation and info
     def _observations(self, envs: Sequence["HSBrakeWSPEnv"], wh: np.ndarray, sc: np.ndarray) -> np.ndarray:
         obs = np.empty((len(envs), self._obs_low.shape[0]))
+        if not envs:
+            return obs.astype(np.float32)
         st = self.observation_structure
-        for i, e in enumerate(envs):
-            obs[i, st["wheel_speed"]] = e._reading * (e.wheel_radius_m / SPEED_SCALE_MPS)
-            if "train_speed" in st:
-                obs[i, st["train_speed"]] = max(float(sc[i, S_V]), 0.0) / SPEED_SCALE_MPS
-            obs[i, st["pressure"]] = e._pressure_read / e._cyl_params.demand_bar
-            obs[i, st["valve"]] = e._valve / 2.0
-            obs[i, st["deceleration"]] = e._decel / DECELERATION_SCALE_MPS2
+        radius = np.array([e.wheel_radius_m for e in envs])[:, None]
+        obs[:, st["wheel_speed"]] = np.array([e._reading for e in envs]) * (radius / SPEED_SCALE_MPS)
+        if "train_speed" in st:
+            v = sc[:, S_V, None]
+            obs[:, st["train_speed"]] = np.where(v < 0.0, 0.0, v) / SPEED_SCALE_MPS
+        obs[:, st["pressure"]] = np.array([e._pressure_read for e in envs]) / self._cyl_params.demand_bar
+        obs[:, st["valve"]] = np.array([e._valve for e in envs]) / 2.0
+        obs[:, st["deceleration"]] = np.array([e._decel for e in envs])[:, None] / DECELERATION_SCALE_MPS2
         out = obs.astype(np.float32)
         return np.clip(out, self._obs_low, self._obs_high, out=out)
 

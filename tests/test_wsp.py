@@ -140,3 +140,52 @@ def test_the_torque_map_is_linear_above_the_return_spring():
         CylinderParams(dead_time_s=-0.1)
     with pytest.raises(ValueError, match="teeth = 2 is outside"):
         PhonicWheelParams(teeth=2)
+
+
+@pytest.mark.parametrize("dead_time_s", [0.03, 0.025])
+def test_the_devices_of_several_trains_step_in_one_call_as_each_alone_bit_for_bit(dead_time_s):
+    """step_group / read_group (how a vector env steps its envs' hardware): sets of devices of 1 and 2 trains, each
+    with its own generator, stepped together, read and end exactly as each set stepped on its own, over wheels at
+    different speeds that then slow down (so each set draws its own number of timing jitters per interval)."""
+    sizes = [1, 2, 1, 1]
+    phonic, cyl = PhonicWheelParams(), CylinderParams(dead_time_s=dead_time_s)
+    accel = AccelerometerParams()
+
+    def build():
+        devices = []
+        for k, n in enumerate(sizes):
+            rng = np.random.default_rng(100 + k)
+            w = PhonicWheels(phonic, n, DT)
+            a = Accelerometer(accel, n)
+            c = BrakeCylinders(cyl, n, DT)
+            w.reset(np.full((n, 4), 50.0 * (k + 1)), rng)
+            a.reset(rng)
+            devices.append((w, a, c))
+        return devices
+
+    alone, together = build(), build()
+    rng = np.random.default_rng(0)
+    total = sum(sizes)
+    omega = np.tile(50.0 * np.repeat(np.arange(1, len(sizes) + 1), sizes)[:, None], (1, 4))
+    for step in range(120):
+        new = np.maximum(omega + rng.normal(0.0, 8.0, omega.shape) - (step > 80) * 40.0, 0.0)
+        commands = rng.integers(VENT, FILL + 1, size=(total, 4))
+        decel = rng.normal(1.0, 0.3, total)
+        rows = np.cumsum([0] + sizes)
+        expected = [[], [], [], []]
+        for (w, a, c), lo, hi in zip(alone, rows[:-1], rows[1:]):
+            expected[0].append(w.step(omega[lo:hi], new[lo:hi]))
+            expected[1].append(a.read(decel[lo:hi]))
+            mean, end = c.step(commands[lo:hi])
+            expected[2].append(mean)
+            expected[3].append(end)
+        got = (PhonicWheels.step_group([d[0] for d in together], omega, new),
+               Accelerometer.read_group([d[1] for d in together], decel),
+               *BrakeCylinders.step_group([d[2] for d in together], commands.astype(np.int64)))
+        for want, have in zip(expected, got):
+            assert np.array_equal(np.concatenate(want), have)
+        omega = new
+    for (w, _, c), (w2, _, c2) in zip(alone, together):
+        assert np.array_equal(w.angle, w2.angle) and np.array_equal(w.last, w2.last) and w.t == w2.t
+        for key in ("pressure", "mode", "air_in_l", "air_out_l", "actuations"):
+            assert np.array_equal(getattr(c, key), getattr(c2, key))
