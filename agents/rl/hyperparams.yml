@@ -234,9 +234,11 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   learned:
-    # version 1.0 (the learned WSP; fresh block 400-404, docs/benchmark.md): PPO choosing one creep target for the
+    # version 1.1 (the learned WSP; fresh block 410-414, docs/benchmark.md): PPO choosing one creep target for the
     # four wheels for the valve loop of slip-pi-valves (action: wsp_creep_target, agents.rl.wsp_actions; its hold
-    # band 0.3 bar), from the train's own sensors; the time objective
+    # band 0.3 bar), from the train's own sensors; the time objective; 100 k steps (python train.py --algo learned
+    # --env HSBrakeWSP-v0 --timesteps 100000), its checkpoint chosen on wsp-validation@1 every 25 k steps: version
+    # 1.0 (200 k steps) stopped half way, its rate and clip range falling as they did over 1.0's first 100 k
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
@@ -252,10 +254,10 @@ HSBrakeWSP-v0:
     n_steps: 64
     batch_size: 512
     n_epochs: 5
-    learning_rate: lin_3.0e-4
+    learning_rate: lin_3.0e-4_1.5e-4
     gamma: 0.99
     gae_lambda: 0.95
-    clip_range: lin_0.2
+    clip_range: lin_0.2_0.1
     ent_coef: 0.0
     max_grad_norm: 0.5
     use_sde: true
@@ -268,10 +270,12 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # version 1.0 (the SAC WSP; fresh block 500-504, docs/benchmark.md): SAC choosing one creep target for the
+    # version 1.1 (the SAC WSP; fresh block 510-514, docs/benchmark.md): SAC choosing one creep target for the
     # four wheels in [0.5 %, 6 %] for the valve loop of slip-pi-valves (action: wsp_creep_target, as the learned
     # WSP), from the train's own sensors; a decision every 100 ms held while the loop runs every 10 ms (gamma 0.96:
-    # a 2.5 s horizon); the time objective; 8 gradient steps per 16 decisions; 20 k decisions
+    # a 2.5 s horizon); the time objective; 8 gradient steps per 16 decisions; 10 k decisions (python train.py
+    # --algo sac --env HSBrakeWSP-v0 --timesteps 10000), validated at the end: version 1.0 (20 k decisions, its
+    # constant rate) stopped half way
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
