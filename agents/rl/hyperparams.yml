@@ -43,10 +43,8 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # version 1.2: PPO on the four torques from the reward alone; a linear actor and a 256 x 256 critic, trained
-    # on the braking time; 500 k steps (python train.py --algo ppo --timesteps 500000), its checkpoint chosen on
-    # validation@2 every 50 k steps: version 1.1 (1 M steps) stopped half way, its rate and clip range falling as
-    # they did over 1.1's first 500 k
+    # version 1.1: PPO on the four torques from the reward alone; a linear actor and a 256 x 256 critic, trained
+    # on the braking time; 1 M steps, its checkpoint chosen on validation@2
     action: torque
     features: creep
     creep_saturation: 0.02
@@ -63,10 +61,10 @@ HSBrake-v0:
     n_steps: 64
     batch_size: 512
     n_epochs: 5
-    learning_rate: lin_3.0e-4_1.5e-4
+    learning_rate: lin_3.0e-4
     gamma: 0.995
     gae_lambda: 0.95
-    clip_range: lin_0.2_0.1
+    clip_range: lin_0.2
     ent_coef: 0.0
     max_grad_norm: 0.5
     use_sde: true
