@@ -268,12 +268,10 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # version 1.1 (the SAC WSP; fresh block 510-514, docs/benchmark.md): SAC choosing one creep target for the
+    # version 1.0 (the SAC WSP; fresh block 500-504, docs/benchmark.md): SAC choosing one creep target for the
     # four wheels in [0.5 %, 6 %] for the valve loop of slip-pi-valves (action: wsp_creep_target, as the learned
     # WSP), from the train's own sensors; a decision every 100 ms held while the loop runs every 10 ms (gamma 0.96:
-    # a 2.5 s horizon); the time objective; 8 gradient steps per 16 decisions; 10 k decisions (python train.py
-    # --algo sac --env HSBrakeWSP-v0 --timesteps 10000), validated at the end: version 1.0 (20 k decisions, its
-    # constant rate) stopped half way
+    # a 2.5 s horizon); the time objective; 8 gradient steps per 16 decisions; 20 k decisions
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
