@@ -232,11 +232,9 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   learned:
-    # version 1.1 (the learned WSP; fresh block 410-414, docs/benchmark.md): PPO choosing one creep target for the
+    # version 1.0 (the learned WSP; fresh block 400-404, docs/benchmark.md): PPO choosing one creep target for the
     # four wheels for the valve loop of slip-pi-valves (action: wsp_creep_target, agents.rl.wsp_actions; its hold
-    # band 0.3 bar), from the train's own sensors; the time objective; 100 k steps (python train.py --algo learned
-    # --env HSBrakeWSP-v0 --timesteps 100000), its checkpoint chosen on wsp-validation@1 every 25 k steps: version
-    # 1.0 (200 k steps) stopped half way, its rate and clip range falling as they did over 1.0's first 100 k
+    # band 0.3 bar), from the train's own sensors; the time objective
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
@@ -252,10 +250,10 @@ HSBrakeWSP-v0:
     n_steps: 64
     batch_size: 512
     n_epochs: 5
-    learning_rate: lin_3.0e-4_1.5e-4
+    learning_rate: lin_3.0e-4
     gamma: 0.99
     gae_lambda: 0.95
-    clip_range: lin_0.2_0.1
+    clip_range: lin_0.2
     ent_coef: 0.0
     max_grad_norm: 0.5
     use_sde: true
