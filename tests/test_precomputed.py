@@ -1,6 +1,8 @@
 """The package's precomputed searches (brake_env/disk_cache.py, agents/precompute.py): used behind the user's
 cache and validated like its entries, ignored with HSBRAKE_PRECOMPUTED=0, exported from a cache folder; the committed
-tables cover the main job's scenarios and their entries recompute to the same values."""
+tables cover the main job's scenarios and their entries recompute to the same values (to the last bits of a float on
+another CPU: numba and numpy compile and dispatch for the host's instruction set, and the tables were written on one
+machine; on that machine they recompute bit for bit)."""
 
 from __future__ import annotations
 
@@ -22,6 +24,23 @@ def tables(tmp_path, monkeypatch):
     monkeypatch.setenv("HSBRAKE_PRECOMPUTED", "1")
     monkeypatch.setenv("HSBRAKE_CACHE", str(tmp_path / "cache"))
     return folder
+
+
+def _same_to_rounding(a, b, rel: float = 1e-12) -> bool:
+    """``a == b`` for nested dicts and lists of numbers, floats equal to ``rel`` (a CPU's last bits); other values exactly."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_to_rounding(a[k], b[k], rel) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_to_rounding(x, y, rel) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or abs(a - b) <= rel * max(abs(a), abs(b))
+    return a == b
+
+
+def test_equal_to_rounding_tells_a_last_bit_from_a_stale_value():
+    assert _same_to_rounding({"d": 431.0948906903987, "v": [1.0, 2]}, {"d": 431.0948906903989, "v": [1.0, 2]})
+    assert not _same_to_rounding({"d": 431.0948906903987}, {"d": 431.0949}) and not _same_to_rounding([1], [1, 2])
+    assert not _same_to_rounding({"n": 2}, {"n": 3}) and not _same_to_rounding({"a": 1.0}, {"b": 1.0})
 
 
 def _value(entry):
@@ -123,7 +142,7 @@ def test_a_committed_adhesion_limit_is_what_the_integration_gives(tmp_path, monk
     u = _standard_episodes()[2]                                   # 50 m/s, a change of rail
     integrated = limits._limit_to_json(limits.adhesion_limit(u.simulator.scenario))
     assert (tmp_path / "cache" / "adhesion_limit").exists()       # integrated here, not read from the table
-    assert _committed("adhesion_limit")[limits.limit_cache_key(u.simulator.scenario)] == integrated
+    assert _same_to_rounding(_committed("adhesion_limit")[limits.limit_cache_key(u.simulator.scenario)], integrated)
 
 
 @pytest.mark.slow
