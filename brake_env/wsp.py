@@ -27,16 +27,20 @@ import numpy as np
 from numba import njit
 
 __all__ = ["PhonicWheelParams", "PhonicWheels", "AccelerometerParams", "Accelerometer", "CylinderParams",
-           "BrakeCylinders", "VENT", "HOLD", "FILL"]
+           "BrakeCylinders", "gather_rows", "VENT", "HOLD", "FILL"]
 
 VENT, HOLD, FILL = 0, 1, 2          # a valve's commands (MultiDiscrete(3) per wheel)
 
 
-def _gather(devices, name: str) -> np.ndarray:
-    """The rows of attribute ``name`` of ``devices``, stacked (one device: its own array, not a copy)."""
-    if len(devices) == 1:
-        return getattr(devices[0], name)
-    return np.concatenate([getattr(d, name) for d in devices])
+def _stack(arrays: Sequence[np.ndarray]) -> np.ndarray:
+    """``arrays`` stacked along their rows (one array: itself, not a copy)."""
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+
+
+def gather_rows(devices, name: str) -> np.ndarray:
+    """The rows of attribute ``name`` of ``devices`` (sets of devices of one or more trains), stacked in order (one
+    device: its own array, not a copy)."""
+    return _stack([getattr(d, name) for d in devices])
 
 
 def _scatter(devices, name: str, rows: np.ndarray) -> None:
@@ -186,33 +190,23 @@ class PhonicWheels:
         for bit."""
         first = wheels[0]
         p, dt = first.p, first.dt
-        n = sum(w.n for w in wheels)
+        sizes = [w.n for w in wheels]
+        n = sum(sizes)
         w0 = np.maximum(np.asarray(omega_start, dtype=np.float64).reshape(n, 4), 0.0) / p.pitch_rad
         w1 = np.maximum(np.asarray(omega_end, dtype=np.float64).reshape(n, 4), 0.0) / p.pitch_rad
-        both = w0 + w1
-        if len(wheels) == 1:
-            edges = [0.5 * float(np.max(both, initial=0.0)) * dt]
-        else:
-            rows = np.max(both, axis=1, initial=0.0)
-            edges = (0.5 * rows * dt).tolist() if all(w.n == 1 for w in wheels) else [
-                0.5 * float(np.max(rows[a:a + w.n], initial=0.0)) * dt
-                for a, w in zip(np.cumsum([0] + [w.n for w in wheels[:-1]]), wheels)]
+        fastest = np.maximum.reduceat(np.max(w0 + w1, axis=1, initial=0.0), np.cumsum([0] + sizes[:-1]))
+        edges = (0.5 * fastest * dt).tolist()                     # per set: the turn of its fastest wheel, pitches
         if not all(map(math.isfinite, edges)):
             raise ValueError(f"omega_start, omega_end = {omega_start!r}, {omega_end!r}: must be finite")
         most = [int(math.ceil(e)) + 2 for e in edges]            # the edges a wheel of each set can pass
-        if len(wheels) == 1:
-            noise = p.jitter_s * first._rng.standard_normal((n, 4, most[0]))
-            times = np.full(n, first.t)
-        else:
-            noise = np.zeros((n, 4, max(most)))
-            a = 0
-            for w, m in zip(wheels, most):
-                noise[a:a + w.n, :, :m] = p.jitter_s * w._rng.standard_normal((w.n, 4, m))
-                a += w.n
-            times = np.repeat([w.t for w in wheels], [w.n for w in wheels]) if n != len(wheels) else np.array(
-                [w.t for w in wheels])
-        angle, last, before, reading = (_gather(wheels, k) for k in ("angle", "last", "before", "reading"))
-        offsets = _gather(wheels, "offsets")
+        noise = np.zeros((n, 4, max(most)))                      # past a set's own draws: no jitter, as alone
+        a = 0
+        for w, m in zip(wheels, most):
+            noise[a:a + w.n, :, :m] = p.jitter_s * w._rng.standard_normal((w.n, 4, m))
+            a += w.n
+        times = np.repeat([w.t for w in wheels], sizes)
+        angle, last, before, reading = (gather_rows(wheels, k) for k in ("angle", "last", "before", "reading"))
+        offsets = gather_rows(wheels, "offsets")
         _phonic_step(angle, last, before, reading, offsets, w0, w1, noise, times, dt, p.pitch_rad, p.clock_hz,
                      p.timeout_s)
         for key, rows in (("angle", angle), ("last", last), ("before", before), ("reading", reading)):
@@ -267,7 +261,7 @@ class Accelerometer:
             noise = first._rng.standard_normal(first.n)
         else:
             noise = np.concatenate([a._rng.standard_normal(a.n) for a in accelerometers])
-        return np.asarray(decel_mps2, dtype=np.float64) + _gather(accelerometers, "bias") + first.p.noise_mps2 * noise
+        return np.asarray(decel_mps2, dtype=np.float64) + gather_rows(accelerometers, "bias") + first.p.noise_mps2 * noise
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -362,11 +356,10 @@ class BrakeCylinders:
             following.append(c.history[1])
             c.history.pop(0)
             a += c.n
-        stack = (lambda parts: parts[0]) if len(cylinders) == 1 else np.concatenate
-        pieces = ([(stack(oldest), first.delay_frac)] if first.delay_frac > 0.0 else []) + [
-            (stack(following), first.dt - first.delay_frac)]
-        p, mode = _gather(cylinders, "pressure"), _gather(cylinders, "mode")
-        actuations, air_in, air_out = (_gather(cylinders, k) for k in ("actuations", "air_in_l", "air_out_l"))
+        pieces = ([(_stack(oldest), first.delay_frac)] if first.delay_frac > 0.0 else []) + [
+            (_stack(following), first.dt - first.delay_frac)]
+        p, mode = gather_rows(cylinders, "pressure"), gather_rows(cylinders, "mode")
+        actuations, air_in, air_out = (gather_rows(cylinders, k) for k in ("actuations", "air_in_l", "air_out_l"))
         integral = np.zeros(p.shape)
         volume = first.p.volume_l
         for new_mode, t in pieces:

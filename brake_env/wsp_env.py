@@ -15,7 +15,7 @@ from .env import DECELERATION_SCALE_MPS2, SPEED_SCALE_MPS, HSBrakeEnv
 from .env_config import ActuatorConfig, EnvConfig, ObservationConfig, ScenarioConfig, _GROUPS
 from .layout import S_A, S_V, W_CREEP, W_F, W_OMEGA
 from .wsp import (FILL, Accelerometer, AccelerometerParams, BrakeCylinders, CylinderParams, PhonicWheelParams,
-                  PhonicWheels)
+                  PhonicWheels, gather_rows)
 
 __all__ = ["WSPConfig", "WSPEnvConfig", "HSBrakeWSPEnv", "HSBrakeWSPVectorEnv", "VALVE_NAMES"]
 
@@ -221,16 +221,17 @@ class HSBrakeWSPEnv(HSBrakeEnv):
         self._decel = float(self._accel.read(np.array([-self._sim.sc[S_A]]))[0])
         self._cylinders.reset(0.0, FILL)
         self._valve = np.full(4, FILL, dtype=np.int64)
-        self._pressure_read = self._read_pressure()
+        self._pressure_read = self._read_pressures([self])[0]
         self._sliding_energy = np.zeros(4)
         self._air_before = 0.0
         self._max_slip = np.maximum(wh[W_CREEP], 0.0).copy()
         self._step_start = ([], None, None, None)
 
-    def _read_pressure(self) -> np.ndarray:
-        p = self._cylinders.pressure[0]
+    def _read_pressures(self, envs: Sequence["HSBrakeWSPEnv"]) -> np.ndarray:
+        """The transducers' readings (B, 4) of ``envs``' cylinders, each env's noise from its own generator."""
+        p = gather_rows([e._cylinders for e in envs], "pressure")
         if self.pressure_noise_bar > 0.0:
-            p = p + self.pressure_noise_bar * self._sensor_rng.standard_normal(4)
+            p = p + self.pressure_noise_bar * np.array([e._sensor_rng.standard_normal(4) for e in envs])
         return p
 
     def _step_commands(self, action: Any) -> np.ndarray:
@@ -276,18 +277,15 @@ class HSBrakeWSPEnv(HSBrakeEnv):
         omega1, force1, v1 = wh[:, W_OMEGA], wh[:, W_F], sc[:, S_V]
         readings = PhonicWheels.step_group([e._phonic for e in envs], omega0, omega1)
         decel = Accelerometer.read_group([e._accel for e in envs], -sc[:, S_A])
-        cylinders = [e._cylinders for e in envs]
-        pressure = np.concatenate([c.pressure for c in cylinders])
-        if self.pressure_noise_bar > 0.0:
-            pressure = pressure + self.pressure_noise_bar * np.array([e._sensor_rng.standard_normal(4) for e in envs])
+        pressure = self._read_pressures(envs)
         radius = np.array([e.wheel_radius_m for e in envs])[:, None]
         slip0 = np.maximum(np.where(v0 < 0.0, 0.0, v0)[:, None] - omega0 * radius, 0.0)     # max(v, 0) per env
         slip1 = np.maximum(np.where(v1 < 0.0, 0.0, v1)[:, None] - omega1 * radius, 0.0)
         sliding = 0.5 * dt * (np.abs(force0) * slip0 + np.abs(force1) * slip1)
         cutoff = np.array([e._sim.scenario.numerics.lock_cutoff_speed_mps for e in envs])
         fast = v1 > cutoff                               # as the lock and the evaluation count it
-        used = (np.concatenate([c.air_in_l for c in cylinders]) + np.concatenate([c.air_out_l for c in cylinders])
-                ).sum(axis=1)
+        cylinders = [e._cylinders for e in envs]
+        used = (gather_rows(cylinders, "air_in_l") + gather_rows(cylinders, "air_out_l")).sum(axis=1)
         before = np.array([e._air_before for e in envs])
         for i, e in enumerate(envs):
             e._reading = readings[i]
