@@ -12,10 +12,10 @@ learned:
   shipped: learned/seed_120
   checkpoint: eval/model_62560_steps.zip
 ppo:
-  recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.1"
-  seeds: [ppo/seed_200, ppo/seed_201, ppo/seed_202, ppo/seed_203, ppo/seed_204]
-  shipped: ppo/seed_200
-  checkpoint: eval/model_650208_steps.zip
+  recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.3"
+  seeds: [ppo/seed_220, ppo/seed_221, ppo/seed_222, ppo/seed_223, ppo/seed_224]
+  shipped: ppo/seed_222
+  checkpoint: eval/model_400128_steps.zip
 sac:
   recipe: "[HSBrake-v0][sac] in agents/rl/hyperparams.yml, version 1.3"
   seeds: [sac/seed_300, sac/seed_301, sac/seed_302, sac/seed_303, sac/seed_304]

@@ -233,11 +233,9 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   learned:
-    # version 1.2 (the learned WSP; fresh block 420-424, docs/benchmark.md): PPO choosing one creep target for the
+    # version 1.0 (the learned WSP; fresh block 400-404, docs/benchmark.md): PPO choosing one creep target for the
     # four wheels for the valve loop of slip-pi-valves (action: wsp_creep_target, agents.rl.wsp_actions; its hold
-    # band 0.3 bar), from the train's own sensors; the time objective; 125 k steps (python train.py --algo learned
-    # --env HSBrakeWSP-v0 --timesteps 125000): version 1.0 (200 k steps) stopped at 125 k, its rate and clip range
-    # falling as over 1.0's first 125 k
+    # band 0.3 bar), from the train's own sensors; the time objective
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
@@ -253,10 +251,10 @@ HSBrakeWSP-v0:
     n_steps: 64
     batch_size: 512
     n_epochs: 5
-    learning_rate: lin_3.0e-4_1.125e-4
+    learning_rate: lin_3.0e-4
     gamma: 0.99
     gae_lambda: 0.95
-    clip_range: lin_0.2_0.075
+    clip_range: lin_0.2
     ent_coef: 0.0
     max_grad_norm: 0.5
     use_sde: true
