@@ -257,10 +257,7 @@ class Accelerometer:
         """:meth:`read` of several accelerometers with the same parameters (rows in order), each drawing its noise
         from its own generator: the same readings bit for bit."""
         first = accelerometers[0]
-        if len(accelerometers) == 1:
-            noise = first._rng.standard_normal(first.n)
-        else:
-            noise = np.concatenate([a._rng.standard_normal(a.n) for a in accelerometers])
+        noise = _stack([a._rng.standard_normal(a.n) for a in accelerometers])
         return np.asarray(decel_mps2, dtype=np.float64) + gather_rows(accelerometers, "bias") + first.p.noise_mps2 * noise
 
 
