@@ -267,10 +267,10 @@ HSBrakeWSP-v0:
     n_eval_episodes: 1
     checkpoint_freq: 50000
   sac:
-    # version 1.0 (the SAC WSP; fresh block 500-504, docs/benchmark.md): SAC choosing one creep target for the
+    # version 1.2 (the SAC WSP; fresh block 520-524, docs/benchmark.md): SAC choosing one creep target for the
     # four wheels in [0.5 %, 6 %] for the valve loop of slip-pi-valves (action: wsp_creep_target, as the learned
     # WSP), from the train's own sensors; a decision every 100 ms held while the loop runs every 10 ms (gamma 0.96:
-    # a 2.5 s horizon); the time objective; 8 gradient steps per 16 decisions; 20 k decisions
+    # a 2.5 s horizon); the time objective; 2 gradient steps per 16 decisions (version 1.0: 8); 20 k decisions
     action: wsp_creep_target
     shared_action: true
     creep_saturation: 0.02
@@ -292,7 +292,7 @@ HSBrakeWSP-v0:
     gamma: 0.96
     tau: 0.005
     train_freq: 1
-    gradient_steps: 8
+    gradient_steps: 2
     ent_coef: auto_1e-5
     target_entropy: -1.0
     use_sde: true
