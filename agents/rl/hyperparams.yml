@@ -43,9 +43,9 @@ _learned: &learned
 HSBrake-v0:
   learned: *learned
   ppo:
-    # version 1.3: PPO on the four torques from the reward alone; a linear actor and a 256 x 256 critic, trained
-    # on the braking time; 650 k steps (python train.py --algo ppo --timesteps 650000), its checkpoint chosen on
-    # validation@2: version 1.1 (1 M steps) stopped at 650 k, its rate and clip range falling as over 1.1's first 650 k
+    # version 1.4: PPO on the four torques from the reward alone; a linear actor and a 256 x 256 critic, trained
+    # on the braking time; 600 k steps (python train.py --algo ppo --timesteps 600000), its checkpoint chosen on
+    # validation@2: version 1.1 (1 M steps) stopped at 600 k, its rate and clip range falling as over 1.1's first 600 k
     action: torque
     features: creep
     creep_saturation: 0.02
@@ -62,10 +62,10 @@ HSBrake-v0:
     n_steps: 64
     batch_size: 512
     n_epochs: 5
-    learning_rate: lin_3.0e-4_1.05e-4
+    learning_rate: lin_3.0e-4_1.2e-4
     gamma: 0.995
     gae_lambda: 0.95
-    clip_range: lin_0.2_0.07
+    clip_range: lin_0.2_0.08
     ent_coef: 0.0
     max_grad_norm: 0.5
     use_sde: true
