@@ -1,12 +1,13 @@
 """Where a training run's time goes: ``python benchmarks/bench_train.py --algo ppo --timesteps 65536``.
 
-Trains one seed of a shipped recipe (``agents/rl/hyperparams.yml``, HSBrake-v0) through ``train.py``'s own code
-path in this process, with timers around: the batched kernel (``BatchSimulator.advance_steps``), the env step
-around it (the native vector env and SB3's wrapper stack: the env's Python), the gradient updates
-(``model.train``) and the protocol's validation (``ProtocolCallback.evaluate``); the rest is SB3's rollout
-(policy forward passes, the buffer, callbacks) and start-up. Prints env steps/s, the wall and each part's
-share, beside the physics floor (Newmark steps x us per step / cores, the us per step measured on the same
-kernel in this process). Numba compiles before the timed part (``warm_numba_cache``).
+Trains one seed of a shipped recipe (``agents/rl/hyperparams.yml``, HSBrake-v0, or ``--env HSBrakeWSP-v0``: there
+a held-decision recipe counts its steps in decisions) through ``train.py``'s own code path in this process, with
+timers around: the batched kernel (``BatchSimulator.advance_steps``), the env step around it (the native vector
+env and SB3's wrapper stack: the env's Python), the gradient updates (``model.train``) and the protocol's
+validation (``ProtocolCallback.evaluate``); the rest is SB3's rollout (policy forward passes, the buffer,
+callbacks) and start-up. Prints env steps/s, the wall and each part's share, beside the physics floor (Newmark
+steps x us per step / cores, the us per step measured on the same kernel in this process). Numba compiles
+before the timed part (``warm_numba_cache``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class Timers:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="ppo", choices=("ppo", "sac", "learned"))
+    p.add_argument("--env", default="HSBrake-v0", choices=("HSBrake-v0", "HSBrakeWSP-v0"))
     p.add_argument("--timesteps", type=int, default=65536)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a recipe override, as train.py")
@@ -85,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     timers.wrap({"ppo": sb3.PPO, "learned": sb3.PPO, "sac": sb3.SAC}[args.algo], "train", "gradient")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        code = train_main(["--algo", args.algo, "--env", "HSBrake-v0", "--timesteps", str(args.timesteps), "--seed",
+        code = train_main(["--algo", args.algo, "--env", args.env, "--timesteps", str(args.timesteps), "--seed",
                            str(args.seed), "--out", str(Path(tmp) / "run"), "--no-progress", "--set",
                            "checkpoint_freq=100000000", *[a for s in args.set for a in ("--set", s)]])
         wall = time.perf_counter() - t0
@@ -97,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
              ("gradient updates (model.train)", t["gradient"]), ("validation (its kernel: "
                                                                 f"{t['kernel in validation']:.1f} s)", t["validation"])]
     rest = wall - t["env"] - t["gradient"] - t["validation"]
-    print(f"{args.algo}: {args.timesteps} env steps in {wall:.1f} s ({args.timesteps / wall:.0f} env steps/s)")
+    print(f"{args.algo} on {args.env}: {args.timesteps} env steps in {wall:.1f} s "
+          f"({args.timesteps / wall:.0f} env steps/s)")
     print(f"floor (rollouts): {timers.newmark} Newmark steps x {us:.2f} us / {cores} cores = {floor:.1f} s; the run "
           f"takes {wall / floor:.2f}x its floor")
     for name, sec in parts + [("SB3 rollout, callbacks and start-up (the rest)", rest)]:

@@ -946,7 +946,7 @@ def test_the_shipped_sac_recipe_trains_end_to_end_through_the_protocol(tmp_path)
 
 
 def test_the_shipped_ppo_recipe_trains_end_to_end_through_the_protocol(tmp_path):
-    """[HSBrake-v0][ppo] of agents/rl/hyperparams.yml (version 1.3), a few rollouts on the full MEM env: the run
+    """[HSBrake-v0][ppo] of agents/rl/hyperparams.yml (version 1.4), a few rollouts on the full MEM env: the run
     records the recipe's floor and RNG restore, validates, tests the chosen checkpoint and reloads as a torque
     agent whose features use the floor, with the recipe's linear actor and 256 x 256 critic."""
     out = tmp_path / "ppo"

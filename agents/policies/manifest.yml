@@ -12,10 +12,10 @@ learned:
   shipped: learned/seed_120
   checkpoint: eval/model_62560_steps.zip
 ppo:
-  recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.3"
-  seeds: [ppo/seed_220, ppo/seed_221, ppo/seed_222, ppo/seed_223, ppo/seed_224]
-  shipped: ppo/seed_222
-  checkpoint: eval/model_400128_steps.zip
+  recipe: "[HSBrake-v0][ppo] in agents/rl/hyperparams.yml, version 1.4"
+  seeds: [ppo/seed_230, ppo/seed_231, ppo/seed_232, ppo/seed_233, ppo/seed_234]
+  shipped: ppo/seed_232
+  checkpoint: eval/model_350112_steps.zip
 sac:
   recipe: "[HSBrake-v0][sac] in agents/rl/hyperparams.yml, version 1.3"
   seeds: [sac/seed_300, sac/seed_301, sac/seed_302, sac/seed_303, sac/seed_304]
@@ -27,7 +27,7 @@ wsp-learned:
   shipped: wsp-learned/seed_403
   checkpoint: eval/model_125120_steps.zip
 wsp-sac:
-  recipe: "[HSBrakeWSP-v0][sac] in agents/rl/hyperparams.yml, version 1.0"
-  seeds: [wsp-sac/seed_500, wsp-sac/seed_501, wsp-sac/seed_502, wsp-sac/seed_503, wsp-sac/seed_504]
-  shipped: wsp-sac/seed_502
-  checkpoint: eval/model_20000_steps.zip
+  recipe: "[HSBrakeWSP-v0][sac] in agents/rl/hyperparams.yml, version 1.2"
+  seeds: [wsp-sac/seed_520, wsp-sac/seed_521, wsp-sac/seed_522, wsp-sac/seed_523, wsp-sac/seed_524]
+  shipped: wsp-sac/seed_521
+  checkpoint: eval/model_10000_steps.zip
